@@ -201,16 +201,19 @@ class LogConfig:
     """Flight log (``offboard.flight_log``). ``path``: MCAP file ("" = ``flight-<UTC time>.mcap`` in the current
     directory); ``queue_size``: bounded queue between the loop and the writer thread (full = drop and count);
     ``flush_interval_s``: longest time data waits before it is handed to the OS (what a crash can lose);
-    ``log_poses``: also log every received pose on ``/mocap/<body>/pose``."""
+    ``log_poses``: also log every received pose on ``/mocap/<body>/pose``; ``min_free_mb``: refuse to start (before
+    anything is armed) when the log's file system has less free space [MiB] (a 10-minute 250 Hz flight logs ~20 MiB)."""
 
     path: str = ""
     queue_size: int = 8192
     flush_interval_s: float = 0.05
     log_poses: bool = True
+    min_free_mb: float = 16.0
 
     def __post_init__(self) -> None:
         _integer("queue_size", self.queue_size, 16, 10_000_000)
         _number("flush_interval_s", self.flush_interval_s, lo=0, hi=0.2, lo_open=True)
+        _number("min_free_mb", self.min_free_mb, lo=0, hi=1e9)
 
 
 @dataclass(frozen=True, slots=True)

@@ -27,6 +27,7 @@ and every later message counts as dropped; the loop keeps flying.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import errno
@@ -186,7 +187,8 @@ class FlightLogWriter:
             writer.flush()
             os.fsync(f.fileno())  # once: proves the file system takes writes before we arm
         except OSError as exc:
-            f.close()
+            with contextlib.suppress(OSError):  # closing flushes the buffer: on a full disk that fails again
+                f.close()
             if exc.filename == str(path):
                 raise
             raise OSError(exc.errno, f"cannot write flight log {str(path)!r}: {exc.strerror or exc}", str(path)) \

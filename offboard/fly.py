@@ -40,7 +40,8 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
     m = cfg.mavlink
     connect = cfg.zenoh.connect or (() if cfg.zenoh.listen else DEFAULT_CONNECT)
     with contextlib.ExitStack() as stack:
-        log = FlightLogWriter.open(path, queue_size=cfg.log.queue_size, flush_interval_s=cfg.log.flush_interval_s)
+        log = FlightLogWriter.open(path, queue_size=cfg.log.queue_size, flush_interval_s=cfg.log.flush_interval_s,
+                                   min_free_bytes=int(cfg.log.min_free_mb * 1024 * 1024))
         stack.callback(log.close)
         cfg_dict = config_to_dict(cfg)
         cfg_dict["mission_repr"] = repr(mission)

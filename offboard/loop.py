@@ -202,6 +202,8 @@ class OffboardLoop:
                 c[f"lockstep_{name}"] = getattr(self.ticker, name)
         if self.log is not None:
             c["log_dropped"] = self.log.dropped
+            if self.log.error is not None:  # the writer stopped (disk full in flight); the loop kept flying
+                c["log_error"] = f"{type(self.log.error).__name__}: {self.log.error}"
         if self.vision is not None:
             v = self.vision
             c["vision_forward"] = {"message": v.message, "sent": v.sent, "skipped_rate": v.skipped_rate,

@@ -47,17 +47,14 @@ unsigned incoming frames are dropped and counted; badly signed frames (wrong key
 dropped. With ``udpin:`` and ``require_signing`` only a correctly signed frame can teach the link the vehicle's
 address. The key lives only in pymavlink's signing state: it is never logged, put in a repr, an error or a snapshot.
 
-Two departures from pymavlink 2.4's own signing code, both checked by ``tests/offboard/test_signing_link.py``:
-
-- incoming frames are checked as the MAVLink spec and its C library do: the signature first, then the timestamp
-  rule (newer than the stream's last accepted timestamp; a new ``(link_id, system, component)`` stream at most one
-  minute behind our signing clock), and a stream's timestamp is recorded only for a correctly signed frame.
-  pymavlink records the timestamp of any frame that carries a signature block *before* verifying it, so a single
-  forged frame with a future timestamp would lock the vehicle's genuine stream out (and forged stream keys would
-  grow its table without bound). Timestamp-rule rejects are also counted in ``signature_old_timestamp``;
-- the outgoing signing timestamp follows the wall clock (``max(previous + 1, now)`` per frame, as the spec asks).
-  pymavlink only adds 1 per frame, so after a long run our timestamps would fall minutes behind real time and a
-  freshly started peer would reject our stream as older than its one-minute window.
+The signature check and the outgoing timestamp are ``interfaces.mavlink_signing``'s (shared with the simulated
+vehicle), with its two departures from pymavlink 2.4's own signing code, both checked by
+``tests/offboard/test_signing_link.py``: the signature first, then the timestamp rule, and a stream's timestamp
+recorded only for a correctly signed frame (pymavlink records it before verifying, so one forged frame with a future
+timestamp would lock the vehicle's genuine stream out); the outgoing signing timestamp follows the wall clock
+(``max(previous + 1, now)``; pymavlink only adds 1 per frame, so a freshly started peer would refuse us after a long
+run). Timestamp-rule rejects are also counted in ``signature_old_timestamp``. ``send_setup_signing`` provisions a key
+on the vehicle (SETUP_SIGNING) and, by default, switches this link to it.
 """
 
 from __future__ import annotations
@@ -65,8 +62,6 @@ from __future__ import annotations
 import collections
 import contextlib
 import enum
-import hashlib
-import hmac
 import math
 import select
 import struct
@@ -75,6 +70,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 
+from interfaces import mavlink_signing
 from interfaces.mavlink import mavlink, mavutil
 from offboard import autopilot_flavour as af
 
@@ -111,10 +107,8 @@ _LK_WIRE_NAMES = (LK_POSE_SEQ_NAME, LK_POSE_SEQ_NAME[:10])
 
 _TICK_S = 0.05
 _UDP_MAX = 65535
-_SIGNING_EPOCH_S = 1420070400  # MAVLink 2 signing timestamps count 10 us since 2015-01-01
 _ZERO3 = (0.0, 0.0, 0.0)
 _THROTTLE_IGNORE = 64
-_SIGNING_NEW_STREAM_WINDOW = 6_000_000  # one minute in 10 us units (the spec's and pymavlink's new-stream rule)
 _PARAM_MAILBOX_MAX = 4096  # distinct parameter names kept (a full PX4/ArduPilot list fits; junk cannot grow it)
 
 ANGLE_LIMIT_RAD = 100.0
@@ -380,10 +374,6 @@ def _command_name(command: int) -> str:
     return entry.name if entry is not None else f"MAV_CMD({command})"
 
 
-def _signing_timestamp_now() -> int:
-    return int(max(time.time() - _SIGNING_EPOCH_S, 0.0) * 100_000)
-
-
 def _payload_head(msg, n: int = 4) -> bytes:
     """First ``n`` payload bytes of a received frame (zero-extended: MAVLink 2 trims trailing zeros)."""
     buf = msg.get_msgbuf()
@@ -588,22 +578,22 @@ class MavlinkLink:
         self._tx_mav = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._rx_mav = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._rx_mav.robust_parsing = True
-        self._badsig_seen = 0
         if signing_key is not None:
             key = bytes(signing_key)
             tx = self._tx_mav.signing
             tx.secret_key = key
             tx.sign_outgoing = True
             tx.link_id = signing_link_id
-            tx.timestamp = _signing_timestamp_now()
+            tx.timestamp = mavlink_signing.timestamp_now()
             rx = self._rx_mav.signing
             rx.secret_key = key
             rx.timestamp = tx.timestamp
-            rx.allow_unsigned_callback = self._allow_unsigned
-            self._rx_mav.check_signature = self._check_signature  # see the module docstring, "Signing"
             del key
+        # the signature check of interfaces.mavlink_signing (module docstring, "Signing"); idle without a key
+        self._signature_check = mavlink_signing.SignatureCheck(self._accept_failed_frame)
+        self._signature_check.attach(self._rx_mav)
 
-        self._tx_lock = threading.Lock()
+        self._tx_lock = threading.RLock()  # re-entered by send_setup_signing (send, then switch keys)
         self._cmd_lock = threading.Lock()
         self._param_lock = threading.Lock()
         self._lock = threading.Lock()
@@ -782,11 +772,8 @@ class MavlinkLink:
             raise NotConnectedError("link is closed")
         c = self._c
         with self._tx_lock:
-            if self._signing:
-                signing = self._tx_mav.signing
-                now = _signing_timestamp_now()
-                if now > signing.timestamp:  # follow the wall clock; pymavlink only adds 1 per frame
-                    signing.timestamp = now
+            if self._signing:  # follow the wall clock; pymavlink only adds 1 per frame
+                mavlink_signing.refresh_outgoing_timestamp(self._tx_mav.signing)
             buf = msg.pack(self._tx_mav)
             self._tx_mav.seq = (self._tx_mav.seq + 1) % 256
             try:
@@ -845,6 +832,40 @@ class MavlinkLink:
             )
         )
         self._c.heartbeats_sent += 1
+
+    def send_setup_signing(self, key: bytes, *, initial_timestamp: int | None = None, adopt: bool = True) -> None:
+        """Send SETUP_SIGNING (MAVLink 256) to the vehicle: it installs ``key`` (32 bytes; all zeros = signing off) with
+        ``initial_timestamp`` (default: now in 10 us since 2015-01-01, 0 for the all-zero key). The frame is signed
+        with this link's current key, if any (a vehicle that requires signing accepts only that). With ``adopt``
+        this link then signs with ``key`` and checks incoming frames against it (a blank key switches the link's
+        signing off; refused with ``ValueError`` if the link requires signing). The key travels in clear: use a
+        link you trust (PX4 and ArduPilot take it from USB, or from a frame signed with the current key)."""
+        if not isinstance(key, bytes | bytearray) or len(key) != mavlink_signing.KEY_BYTES:
+            raise ValueError("SETUP_SIGNING needs a 32-byte key")  # never echo the value
+        key = bytes(key)
+        blank = mavlink_signing.is_blank(key)
+        if initial_timestamp is not None:
+            stamp = int(initial_timestamp)
+        else:
+            stamp = 0 if blank else mavlink_signing.timestamp_now()
+        if adopt and blank and self._require_signing:
+            raise ValueError("cannot switch signing off on a link that requires signing")
+        msg = mavlink.MAVLink_setup_signing_message(self._target_system, self._target_component, key, stamp)
+        with self._tx_lock:  # no frame of ours leaves between the SETUP_SIGNING and the switch
+            self.send_message(msg)
+            if not adopt:
+                return
+            tx, rx = self._tx_mav.signing, self._rx_mav.signing
+            if blank:
+                tx.sign_outgoing = False
+                tx.secret_key = rx.secret_key = None
+            else:
+                tx.secret_key = rx.secret_key = key
+                tx.sign_outgoing = True
+                tx.timestamp = max(tx.timestamp, stamp, mavlink_signing.timestamp_now())
+                rx.timestamp = max(rx.timestamp, tx.timestamp)
+            self._signing = not blank
+        del key
 
     def timesync_request(self) -> None:
         """Send a TIMESYNC request (tc1 = 0); the answer updates ``timesync_rtt_s`` / ``timesync_offset_ns``."""
@@ -1111,36 +1132,12 @@ class MavlinkLink:
 
     # ------------------------------------------------------------------ reader thread
 
-    def _allow_unsigned(self, mav, msg_id: int) -> bool:
-        # pymavlink calls this for unsigned frames and for frames whose signature failed (it has just bumped
-        # badsig_count then): a bad signature is never accepted, an unsigned frame only when not required.
-        badsig = mav.signing.badsig_count
-        if badsig != self._badsig_seen:
-            self._badsig_seen = badsig
-            return False
-        return not self._require_signing
-
-    def _check_signature(self, msgbuf, src_system: int, src_component: int) -> bool:
-        """Replaces pymavlink's ``check_signature`` on the reader's parser (module docstring, "Signing"): the
-        signature first, then the timestamp rule; a stream's timestamp is recorded only for a good signature."""
-        signing = self._rx_mav.signing
-        key = signing.secret_key
-        if key is None or len(msgbuf) < 13:
-            return False
-        digest = hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6]
-        if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
-            return False
-        tlow, thigh = struct.unpack("<IH", bytes(msgbuf[-12:-6]))
-        timestamp = tlow | (thigh << 32)
-        stream = (msgbuf[-13], src_system, src_component)
-        last = signing.stream_timestamps.get(stream)
-        if (timestamp <= last) if last is not None else (timestamp + _SIGNING_NEW_STREAM_WINDOW < signing.timestamp):
+    def _accept_failed_frame(self, msg_id: int, reason: str) -> bool:
+        # interfaces.mavlink_signing calls this for unsigned frames and for frames that failed the check: a bad
+        # signature or an old timestamp is never accepted, an unsigned frame only when signing is not required.
+        if reason == mavlink_signing.OLD_TIMESTAMP:
             self._c.signature_old_timestamp += 1
-            return False
-        signing.stream_timestamps[stream] = timestamp
-        if timestamp > signing.timestamp:
-            signing.timestamp = timestamp
-        return True
+        return reason == mavlink_signing.UNSIGNED and not self._require_signing
 
     def _reset_parser(self) -> None:
         p = self._rx_mav

@@ -71,6 +71,7 @@ class MocapInput:
         self._cond = threading.Condition(threading.Lock())
         self._slot: tuple[PoseSample, int] | None = None
         self._last_valid: PoseSample | None = None
+        self._last_valid_rx = 0
         self._order_rejects_in_a_row = 0
         self._ros_seq = 0
         reasons = DECODE_REASONS if fmt == "native" else ros2_cdr.DECODE_REASONS
@@ -105,6 +106,7 @@ class MocapInput:
                 reject = self._check_order(pose)
                 if reject is None:
                     self._last_valid = pose
+                    self._last_valid_rx = t_receive
                     if pose.tracked:
                         self._slot = (pose, t_receive)
                         self.accepted += 1
@@ -141,6 +143,16 @@ class MocapInput:
         """The newest valid tracked sample and its receive time (``clock_ns()`` at arrival), or ``None``."""
         with self._cond:
             return self._slot
+
+    def newest(self) -> tuple[PoseSample, int] | None:
+        """The newest valid sample, tracked or not, and its receive time, or ``None`` before the first.
+
+        ``latest()`` is what the loop flies on (the last tracked pose); this is for consumers that must see
+        untracked samples as well (the lockstep replay consumer, ``tools.replay_lockstep``, feeds both to its
+        estimator, as the offline replay does).
+        """
+        with self._cond:
+            return None if self._last_valid is None else (self._last_valid, self._last_valid_rx)
 
     def wait_for_seq(self, seq: int, timeout_s: float) -> bool:
         """Block (wall clock, at most ``timeout_s``) until a valid sample with seq >= ``seq`` (u32 circle) arrived.

@@ -73,9 +73,21 @@ class RealtimeTicker:
         return Tick(self.index, now, _clamp(dt_raw, self.dt_min, self.dt_max), dt_raw, late)
 
 
+REBOOT_BACKSTEP_MS = 1000
+"""The vehicle's newest ATTITUDE going back by more than this from the last tick's is a reboot of the vehicle (a
+smaller step back is a late, duplicated or reordered old sync, which is ignored)."""
+
+
 class LockstepTicker:
     """Ticks driven by the vehicle's sync ATTITUDE (docs/contracts.md): one tick per sync point, ``t`` = its
-    ``time_boot_ms``; before the tick runs, waits until the mocap input holds the pose the vehicle announced."""
+    ``time_boot_ms``; before the tick runs, waits until the mocap input holds the pose the vehicle announced.
+
+    A vehicle reboot (its ``time_boot_ms`` restarts near 0; see ``REBOOT_BACKSTEP_MS``) is followed, counted in
+    ``reboots``: the ticks answer the new clock (``answer_ms``) while the loop time ``t`` goes on from where it was
+    (``t`` = the new ``time_boot_ms`` + an offset), so the loop's clock never runs backwards and its state machine
+    and failsafes see the rebooted vehicle (disarmed, out of offboard) instead of the sync stopping. The last answer
+    is not re-sent to the new boot.
+    """
 
     def __init__(self, link, mocap, dt_min_s: float, dt_max_s: float, *, timeout_s: float = 2.0,
                  pose_timeout_s: float = 0.5, resend_s: float = 0.15) -> None:
@@ -93,8 +105,12 @@ class LockstepTicker:
         self.overruns = 0
         self.timeouts = 0
         self.pose_waits_failed = 0
+        self.reboots = 0
         self._last_ms = -1
         self._t_prev: float | None = None
+        self._epoch_s = 0.0
+        """Loop time minus the vehicle's time_boot_ms [s]: 0 until a reboot restarts the vehicle's clock."""
+        self._rebooted = False
 
     def next(self) -> Tick | None:
         """The next tick, or ``None`` if the vehicle sent no sync within ``timeout_s`` (counted).
@@ -109,6 +125,8 @@ class LockstepTicker:
             att = self.link.wait_attitude_after(self._last_ms, max(0.0, min(self.resend_s, remaining)))
             if att is not None:
                 break
+            if self._vehicle_rebooted():
+                continue
             if time.monotonic() >= deadline:
                 self.timeouts += 1
                 return None
@@ -119,13 +137,31 @@ class LockstepTicker:
         seq = att.lk_pose_seq
         if seq is not None and seq >= 0 and not self.mocap.wait_for_seq(seq, self.pose_timeout_s):
             self.pose_waits_failed += 1
-        t = att.time_boot_ms / 1000.0
+        if self._rebooted:  # the first tick of the new boot: the loop time goes on one short tick later
+            self._rebooted = False
+            t_prev = self._t_prev if self._t_prev is not None else 0.0
+            self._epoch_s = t_prev + self.dt_min - att.time_boot_ms / 1000.0
+        t = self._epoch_s + att.time_boot_ms / 1000.0
         dt_raw = (t - self._t_prev) if self._t_prev is not None else 0.0
         if self._t_prev is None or dt_raw <= 0.0:
             dt_raw = self.dt_min if self._t_prev is not None else 0.004
         self._t_prev = t
         self.index += 1
         return Tick(self.index, t, _clamp(dt_raw, self.dt_min, self.dt_max), dt_raw, 0.0, att.time_boot_ms, att)
+
+    def _vehicle_rebooted(self) -> bool:
+        """True (once per reboot) when the vehicle's newest ATTITUDE is far older than the last tick's: from now on
+        follow the new clock (``wait_attitude_after(-1)``)."""
+        snapshot = getattr(self.link, "snapshot", None)
+        if snapshot is None or self._last_ms < 0:
+            return False
+        newest = snapshot().attitude
+        if newest is None or newest.time_boot_ms + REBOOT_BACKSTEP_MS >= self._last_ms:
+            return False
+        self.reboots += 1
+        self._last_ms = -1
+        self._rebooted = True
+        return True
 
 
 def _clamp(v: float, lo: float, hi: float) -> float:

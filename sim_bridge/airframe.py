@@ -1,10 +1,11 @@
 """The physical vehicle: the plant's PVTOL dynamics in a fast inlined integrator, plus ground contact.
 
 ``Airframe.step(u1_cmd, u2_cmd, dt)`` is, step for step and float for float, :meth:`sim_bridge.plant.Plant.step`
-(Eqs. 2-4, Eq. 8 mixing with motor 1 = FRONT, per-motor clipping to ``[0, f_max]``, optional first-order motor lag
-integrated with the body in one RK4, the same sub-stepping rule) written out with scalar locals instead of generic
-tuples and closures: the vehicle runs it 1000 times per simulated second, so this is its hot path
-(``tests/vehicle/test_airframe.py`` checks it against ``Plant`` and ``pvtol bench vehicle`` measures both).
+(Eqs. 2-4, Eq. 8 mixing with motor 1 = FRONT, per-motor clipping to ``[0, f_max]``, a weak motor's
+``motor_efficiency``, optional first-order motor lag integrated with the body in one RK4, the same sub-stepping rule)
+written out with scalar locals instead of generic tuples and closures: the vehicle runs it 1000 times per simulated
+second, so this is its hot path (``tests/vehicle/test_vehicle_airframe.py`` checks it against ``Plant`` and
+``pvtol bench vehicle`` measures both).
 
 On top of the plant (which has no ground), ground contact at altitude ``z = 0``:
 
@@ -46,6 +47,9 @@ class Airframe:
         "_fmax",
         "_tau",
         "_ideal",
+        "_weak",
+        "_e1",
+        "_e2",
         "x",
         "xd",
         "z",
@@ -87,7 +91,9 @@ class Airframe:
         self._eps = params.eps
         self._fmax = params.f_max
         self._tau = params.motor_tau_s
-        self._ideal = params.f_max is None and params.motor_tau_s == 0.0
+        self._weak = params.weak_motor
+        self._e1, self._e2 = (float(v) for v in params.motor_efficiency)
+        self._ideal = params.f_max is None and params.motor_tau_s == 0.0 and not self._weak
         self.x, self.xd, self.z, self.zd, self.th, self.thd = y
         self.f1, self.f2 = (float(motor_forces[0]), float(motor_forces[1]))
         self.on_ground = False
@@ -154,6 +160,9 @@ class Airframe:
             self.clipped = clipped
             if clipped:
                 self.clip_count += 1
+            if self._weak:  # a weak motor delivers a fraction of its command (Plant.step, same floats)
+                c1 = c1 * self._e1
+                c2 = c2 * self._e2
             tau = self._tau
             if tau == 0.0:
                 self.f1, self.f2 = c1, c2

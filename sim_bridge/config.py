@@ -53,6 +53,8 @@ __all__ = [
 
 DEFAULT_CONNSTR = "udpout:127.0.0.1:14540"
 DEFAULT_BODY = "pvtol"
+_DROPOUT_MODES = ("untracked", "silent", "frozen")
+"""``sim_bridge.mocap_emulator.DROPOUT_MODES`` (not imported: it pulls in Zenoh)."""
 
 
 def _num(obj, name: str, *, lo: float | None = None, hi: float | None = None, lo_open=False) -> float:
@@ -88,10 +90,22 @@ class MavlinkConfig:
     component_id: int = 1
     peer_timeout_s: float = 10.0
     """A UDP peer that has not sent anything for this long stops receiving telemetry [s]."""
+    signing_key_file: str | None = None
+    """MAVLink 2 signing key file (32 raw bytes or 64 hex characters; all zeros = no key). Outgoing frames are
+    signed while a key is installed; a SETUP_SIGNING's key is saved here (as PX4 saves it to its storage). Absent,
+    or a file that does not exist yet: no key until a SETUP_SIGNING installs one."""
+    require_signing: bool = False
+    """While a key is installed, drop unsigned, badly signed and replayed frames (counted), except the autopilot's
+    own exceptions (RADIO_STATUS, ...); PX4 MAV_SIGN_CFG = 2. False: check and count, accept anyway (MAV_SIGN_CFG 0)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.connstr, str) or not self.connstr.strip():
             raise ValueError(f"connstr must be a pymavlink connection string, got {self.connstr!r}")
+        if self.signing_key_file is not None and (not isinstance(self.signing_key_file, str)
+                                                  or not self.signing_key_file.strip()):
+            raise ValueError(f"signing_key_file must be a file path, got {self.signing_key_file!r}")
+        if not isinstance(self.require_signing, bool):
+            raise ValueError(f"require_signing must be true or false, got {self.require_signing!r}")
         _int(self, "udp_local_port", 0, 65535)
         if self.tcp_port is not None:
             _int(self, "tcp_port", 0, 65535)
@@ -127,8 +141,31 @@ class MocapConfig:
     position_noise_m: float = 0.0
     attitude_noise_rad: float = 0.0
     dropouts: tuple[tuple[float, float, str], ...] = ()
-    """Tracking-loss episodes: (t_start_s, duration_s, "untracked" | "silent") in sim time."""
+    """Tracking-loss episodes: (t_start_s, duration_s, "untracked" | "silent" | "frozen") in sim time. ``frozen``:
+    a stuck rigid body, the last tracked pose published again with fresh timestamps and seq, tracked."""
     seed: int = 0
+    """Seeds the noise and, in a stream of their own, the occlusion bursts."""
+    occlusion_rate_hz: float = 0.0
+    """Random occlusion bursts per second of sim time (mean; 0 = none): short tracking losses of a few frames."""
+    occlusion_mean_s: float = 0.05
+    """Mean length of a burst [s] (exponential, capped at ``occlusion_max_s``)."""
+    occlusion_max_s: float = 0.15
+    """Longest burst [s]."""
+    occlusion_mode: str = "untracked"
+    """What a burst publishes: "untracked" | "silent" | "frozen" (as ``dropouts``)."""
+    jumps: tuple[tuple[float, ...], ...] = ()
+    """Pose jumps: (t_start_s, duration_s, dx_m, dz_m[, dpitch_deg[, dyaw_deg]]) in sim time: the published pose is
+    offset by dx along the flight line, dz up, dpitch nose-up, dyaw about the vertical, for duration_s (a marker
+    swap) or, with duration_s = 0, for good (a re-zeroed rigid body)."""
+
+    def pose_jumps(self) -> tuple[tuple, ...]:
+        """``jumps`` as ``sim_bridge.mocap_emulator.PoseJump`` arguments (t_start_s, duration_s or None, dx_m,
+        dy_m, dz_m, dpitch_rad, dyaw_rad)."""
+        out = []
+        for j in self.jumps:
+            t, d, dx, dz, *ang = (*j, 0.0, 0.0)[:6]
+            out.append((t, d if d > 0 else None, dx, 0.0, dz, math.radians(ang[0]), math.radians(ang[1])))
+        return tuple(out)
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -145,12 +182,36 @@ class MocapConfig:
             if (
                 len(d) != 3
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in d[:2])
-                or d[2] not in ("untracked", "silent")
-                or d[0] < 0
-                or d[1] <= 0
+                or d[2] not in _DROPOUT_MODES
+                or not (0 <= d[0] < math.inf)
+                or not (0 < d[1] < math.inf)
             ):
-                raise ValueError(f"dropouts entries must be [t_start_s >= 0, duration_s > 0, mode], got {d!r}")
+                raise ValueError(
+                    f"dropouts entries must be [t_start_s >= 0, duration_s > 0, mode in {'|'.join(_DROPOUT_MODES)}], "
+                    f"got {d!r}"
+                )
         _int(self, "seed", -(2**63), 2**63 - 1)
+        _num(self, "occlusion_rate_hz", lo=0, hi=100)
+        _num(self, "occlusion_mean_s", lo=0, hi=10, lo_open=True)
+        _num(self, "occlusion_max_s", lo=0, hi=10, lo_open=True)
+        if self.occlusion_max_s < self.occlusion_mean_s:
+            raise ValueError(
+                f"occlusion_max_s must be >= occlusion_mean_s ({self.occlusion_mean_s!r}), got {self.occlusion_max_s!r}"
+            )
+        if self.occlusion_mode not in _DROPOUT_MODES:
+            raise ValueError(f"occlusion_mode must be one of {', '.join(_DROPOUT_MODES)}, got {self.occlusion_mode!r}")
+        for i, j in enumerate(self.jumps):
+            if (
+                not isinstance(j, tuple)
+                or not 4 <= len(j) <= 6
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in j)
+                or j[0] < 0
+                or j[1] < 0
+            ):
+                raise ValueError(
+                    f"jumps[{i}] must be [t_start_s >= 0, duration_s >= 0 (0 = for good), dx_m, dz_m"
+                    f"[, dpitch_deg[, dyaw_deg]]] (finite numbers), got {j!r}"
+                )
 
 
 @dataclass(frozen=True, slots=True)
@@ -199,6 +260,12 @@ class AirframeConfig:
 
     mass_kg: float = 1.0
     inertia_kgm2: float = 1.0
+    """TRUE pitch moment of inertia [kg m^2] (the laws assume the paper's J = 1)."""
+    tuned_inertia_kgm2: float | None = None
+    """The inertia the emulated autopilot's attitude loop is tuned for (its torque = this x the commanded angular
+    acceleration); absent = ``inertia_kgm2`` (tuned for the airframe it flies, which hides an inertia error from
+    everything but the laws' own model). Set it to the nominal 1.0 with another ``inertia_kgm2`` for an inertia
+    error the autopilot does not know either (its pitch loop then runs J_tuned / J times as fast)."""
     arm_m: float = 0.25
     eps: float = 0.0
     g_m_s2: float = G
@@ -208,10 +275,22 @@ class AirframeConfig:
     f_max_n: float | None = None
     """Per-motor (pair) force limit [N]; absent = m g / (2 hover_thrust)."""
     motor_tau_s: float = 0.03
+    motor_efficiency: tuple[float, float] = (1.0, 1.0)
+    """Fraction of its command each motor (pair) delivers, (front, rear) (Eq. 8: motor 1 is the FRONT pair), each
+    in (0, 1]: e.g. [1.0, 0.8] for a weak rear motor. Its force limit shrinks with it."""
 
     def __post_init__(self) -> None:
         _num(self, "mass_kg", lo=0, lo_open=True)
         _num(self, "inertia_kgm2", lo=0, lo_open=True)
+        if self.tuned_inertia_kgm2 is not None:
+            _num(self, "tuned_inertia_kgm2", lo=0, lo_open=True)
+        eff = self.motor_efficiency
+        if not (
+            isinstance(eff, tuple)
+            and len(eff) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v <= 1 for v in eff)
+        ):
+            raise ValueError(f"motor_efficiency must be [front, rear], each in (0, 1], got {eff!r}")
         _num(self, "arm_m", lo=0, lo_open=True)
         _num(self, "eps")
         _num(self, "g_m_s2", lo=0)
@@ -234,7 +313,13 @@ class AirframeConfig:
             eps=self.eps,
             f_max=f_max,
             motor_tau_s=self.motor_tau_s,
+            motor_efficiency=(float(self.motor_efficiency[0]), float(self.motor_efficiency[1])),
         )
+
+    @property
+    def autopilot_inertia_kgm2(self) -> float:
+        """The inertia the emulated autopilot's attitude loop scales its torque with."""
+        return self.inertia_kgm2 if self.tuned_inertia_kgm2 is None else self.tuned_inertia_kgm2
 
 
 @dataclass(frozen=True, slots=True)
@@ -266,8 +351,18 @@ class SimConfig:
     start_in_offboard: bool = False
     """Start armed in OFFBOARD / GUIDED_NOGPS with the setpoint stream counted as established (for paper-scenario
     comparisons that start in the air)."""
+    reboot_at_s: float | None = None
+    """Fault: the emulated autopilot reboots at this sim time [s] (since the vehicle process started); absent = never.
+    It goes silent (no MAVLink out, incoming dropped) with the motors off for ``reboot_duration_s`` while the world
+    (physics, ground, mocap) goes on, then boots afresh: time_boot_ms from 0, disarmed, default mode, parameters and
+    stream rates from this config, same system id. In lockstep the silent time passes in sim time without syncs."""
+    reboot_duration_s: float = 2.0
+    """How long the rebooting autopilot is silent [s] of sim time."""
 
     def __post_init__(self) -> None:
+        if self.reboot_at_s is not None:
+            _num(self, "reboot_at_s", lo=0)
+        _num(self, "reboot_duration_s", lo=0, hi=600, lo_open=True)
         if self.initial_state is not None:
             s = self.initial_state
             if len(s) != 6 or not all(

@@ -13,6 +13,16 @@ string (``udpin:``, ``tcp:``, ``tcpin:``, serial, ...) behaves exactly as pymavl
 
 TCP server (``tcp_port``): a pymavlink ``tcpin`` link (one client at a time, a new one after a disconnect), so
 MAVProxy (``--master=tcp:127.0.0.1:PORT``) or QGroundControl can attach while the offboard program flies.
+
+Signing (MAVLink 2): one pymavlink signing state is shared by the encoder and every link's parser (one key, one
+timestamp, one table of stream timestamps, as PX4 shares its streams between links). While a key is installed every
+outgoing frame is signed, with a timestamp that follows the wall clock, and every incoming frame is checked by
+``interfaces.mavlink_signing`` (signature, then the timestamp rule). A frame that fails (unsigned, bad signature, old
+timestamp) is offered to the policy, as the MAVLink C library offers it to ``accept_unsigned_callback``: accepted
+when signing is not required or its message id is one of the autopilot's exceptions (``unsigned_allowed``);
+otherwise dropped, counted by reason and logged (the first of each reason, then every power of ten). The key comes
+from ``signing_key_file`` (a missing file or an all-zero key: no key yet) or from :meth:`install_signing_key`,
+which also saves it there. The key is never logged, put in a repr, a statistic or an error.
 """
 
 from __future__ import annotations
@@ -20,11 +30,15 @@ from __future__ import annotations
 import contextlib
 import errno
 import logging
+import os
 import select
 import socket
 import time
+from collections.abc import Iterable
 
+from interfaces import mavlink_signing
 from interfaces.mavlink import mavlink, mavutil
+from interfaces.signing_key import load_signing_key, save_signing_key
 
 __all__ = ["MavlinkEndpoint", "Link"]
 
@@ -171,20 +185,38 @@ class MavlinkEndpoint:
         tcp_port: int | None = None,
         tcp_bind: str = "127.0.0.1",
         peer_timeout_s: float = 10.0,
+        signing_key_file: str | None = None,
+        require_signing: bool = False,
+        unsigned_allowed: Iterable[int] = (),
     ) -> None:
         self.encoder = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.signing = self.encoder.signing
+        """The signing state shared by the encoder and every link's parser (see the module docstring)."""
+        self.require_signing = bool(require_signing)
+        self.unsigned_allowed = frozenset(int(i) for i in unsigned_allowed)
+        """Message ids accepted unsigned (or badly signed) even when signing is required: the autopilot's list."""
+        self.signing_key_file = signing_key_file
+        self.signature_check = mavlink_signing.SignatureCheck(self._accept_failed_frame)
         self.links: list[Link] = []
+        key = self._load_key(signing_key_file) if signing_key_file else None
         try:
-            self.links.append(self._open_main(connstr, udp_local_port, peer_timeout_s, system_id, component_id))
+            self._add_link(self._open_main(connstr, udp_local_port, peer_timeout_s, system_id, component_id))
             if tcp_port is not None:
                 conn = mavutil.mavlink_connection(
                     f"tcpin:{tcp_bind}:{int(tcp_port)}", source_system=system_id, source_component=component_id
                 )
-                self.links.append(Link("tcp", conn))
+                self._add_link(Link("tcp", conn))
                 log.info("MAVLink TCP server on %s:%d", tcp_bind, int(tcp_port))
         except BaseException:
             self.close()
             raise
+        if key is not None:
+            self._set_key(key, None)
+            log.info("MAVLink signing on (key from %s), %s", signing_key_file, self.policy_text())
+        elif self.require_signing:
+            log.warning("MAVLink signing required, but no key yet: every frame is accepted until a SETUP_SIGNING "
+                        "installs one%s", f" (saved to {signing_key_file})" if signing_key_file else "")
+        del key
         self.sent = 0
         self.received = 0
         self.datagrams = 0
@@ -193,6 +225,90 @@ class MavlinkEndpoint:
         """Busy-poll this long in ``wait_and_poll`` before blocking (lockstep sets it; 0 = always block)."""
         self._batch: list[bytes] | None = None
         self._batch_len = 0
+
+    def _add_link(self, link: Link) -> None:
+        link.parser.signing = self.signing
+        self.signature_check.attach(link.parser)
+        self.links.append(link)
+
+    # -- signing ----------------------------------------------------------------------------------------------------
+    @staticmethod
+    def _load_key(path: str) -> bytes | None:
+        """The key in ``path``; None if the file does not exist yet or holds an all-zero key (PX4's rule for its
+        stored key). A file that exists but is not a key is an error naming ``mavlink.signing_key_file``."""
+        if not os.path.exists(path):
+            log.warning("MAVLink signing key file %s does not exist yet: no key until a SETUP_SIGNING installs one",
+                        path)
+            return None
+        try:
+            key = load_signing_key(path)
+        except ValueError as exc:
+            raise ValueError(f"mavlink.signing_key_file: {exc}") from None
+        if not any(key):
+            log.info("MAVLink signing key file %s holds the all-zero key: signing off", path)
+            return None
+        return key
+
+    def policy_text(self) -> str:
+        if not self.require_signing:
+            return "unsigned frames accepted (signing not required)"
+        names = sorted(_msg_name(i) for i in self.unsigned_allowed)
+        return "unsigned and badly signed frames refused" + (f" except {', '.join(names)}" if names else "")
+
+    def _set_key(self, key: bytes | None, timestamp: int | None) -> None:
+        s = self.signing
+        if key is None:
+            s.sign_outgoing = False
+            s.secret_key = None
+            return
+        s.secret_key = bytes(key)
+        s.timestamp = mavlink_signing.timestamp_now() if timestamp is None else int(timestamp)
+        s.sign_outgoing = True
+
+    @property
+    def signing_enabled(self) -> bool:
+        return self.signing.secret_key is not None
+
+    def install_signing_key(self, key: bytes, timestamp: int | None = None) -> str | None:
+        """Install ``key`` (32 bytes; all zeros = signing off) with the signing ``timestamp`` (default now; outgoing
+        timestamps then follow the wall clock) and save it to ``signing_key_file`` if one is configured. Returns
+        None, or why saving failed (the key is in use anyway; the message names the file, never the key)."""
+        if len(key) != mavlink_signing.KEY_BYTES:
+            raise ValueError("a signing key must be 32 bytes")
+        blank = not any(key)
+        self._set_key(None if blank else key, timestamp)
+        if not self.signing_key_file:
+            return None
+        try:
+            save_signing_key(self.signing_key_file, bytes(key))
+        except (OSError, ValueError) as exc:
+            return f"cannot save the signing key to {self.signing_key_file}: {getattr(exc, 'strerror', None) or exc}"
+        return None
+
+    def _accept_failed_frame(self, msg_id: int, reason: str) -> bool:
+        return not self.require_signing or msg_id in self.unsigned_allowed
+
+    def _signature_rejected(self, link: Link, frame) -> None:
+        check = self.signature_check
+        reason = check.last_reason or mavlink_signing.UNSIGNED
+        n = check.rejected[reason]
+        if _is_power_of_ten(n):
+            sysid, compid, msg_id = _frame_source(frame)
+            log.warning(
+                "MAVLink signing: refused %s %s from sys %d comp %d on %s (%d %s refused so far)",
+                reason.replace("_", " "), _msg_name(msg_id), sysid, compid, link.name, n, reason,
+            )
+
+    def signing_stats(self) -> dict:
+        s = self.signing
+        check = self.signature_check
+        return {
+            "enabled": self.signing_enabled,
+            "required": self.require_signing,
+            "signed_accepted": s.goodsig_count,
+            "rejected": dict(check.rejected),
+            "accepted_unverified": dict(check.let_through),
+        }
 
     @staticmethod
     def _open_main(connstr: str, local_port: int, peer_timeout_s: float, sysid: int, compid: int) -> Link:
@@ -244,6 +360,8 @@ class MavlinkEndpoint:
     # -- I/O --------------------------------------------------------------------------------------------------------
     def send(self, msg) -> None:
         enc = self.encoder
+        if enc.signing.sign_outgoing:  # follow the wall clock (interfaces.mavlink_signing)
+            mavlink_signing.refresh_outgoing_timestamp(enc.signing)
         buf = msg.pack(enc)
         enc.seq = (enc.seq + 1) & 0xFF  # what MAVLink.send() does after packing
         self.sent += 1
@@ -344,14 +462,16 @@ class MavlinkEndpoint:
         if msgs:
             for m in msgs:
                 if m.get_type() == "BAD_DATA":
-                    link.bad += 1
+                    if "signature" in getattr(m, "reason", ""):
+                        self._signature_rejected(link, getattr(m, "data", b""))
+                    else:
+                        link.bad += 1
                     continue
                 link.rx += 1
                 out.append(m)
         return out
 
-    @staticmethod
-    def _decode_datagram(link: Link, data: bytes) -> list | None:
+    def _decode_datagram(self, link: Link, data: bytes) -> list | None:
         """A UDP datagram of whole MAVLink 2 frames, each decoded by pymavlink's ``MAVLink.decode`` (CRC, signature,
         fields); splitting at the frame lengths skips the byte-stream parser. None: not whole v2 frames (then the
         stream parser takes the datagram)."""
@@ -371,8 +491,11 @@ class MavlinkEndpoint:
         for f in frames:
             try:
                 m = decode(bytearray(f))
-            except Exception:  # noqa: BLE001 - pymavlink raises MAVError (CRC, length, signature, unknown id)
-                link.bad += 1
+            except Exception as exc:  # noqa: BLE001 - pymavlink raises MAVError (CRC, length, signature, unknown id)
+                if "signature" in str(exc):
+                    self._signature_rejected(link, f)
+                else:
+                    link.bad += 1
                 continue
             if m is None or m.get_type() == "BAD_DATA":
                 link.bad += 1
@@ -403,9 +526,31 @@ class MavlinkEndpoint:
                 link.name: {"rx": link.rx, "tx": link.tx, "bad": link.bad, "peers": len(link.peers)}
                 for link in self.links
             },
+            "signing": self.signing_stats(),
         }
 
     def close(self) -> None:
         for link in self.links:
             link.close()
         self.links = []
+
+
+def _msg_name(msg_id: int) -> str:
+    cls = mavlink.mavlink_map.get(msg_id)
+    return cls.msgname if cls is not None else f"message {msg_id}"
+
+
+def _frame_source(frame) -> tuple[int, int, int]:
+    """(system, component, message id) from a frame's header (MAVLink 2 or 1); zeros when too short."""
+    b = bytes(frame[:10])
+    if len(b) >= 10 and b[0] == mavlink.PROTOCOL_MARKER_V2:
+        return b[5], b[6], b[7] | (b[8] << 8) | (b[9] << 16)
+    if len(b) >= 6:
+        return b[3], b[4], b[5]
+    return 0, 0, 0
+
+
+def _is_power_of_ten(n: int) -> bool:
+    while n >= 10 and n % 10 == 0:
+        n //= 10
+    return n == 1

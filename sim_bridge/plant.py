@@ -65,11 +65,22 @@ class PlantParams:
     all (the ideal model: motor forces may even be negative), the default for the paper scenario."""
     motor_tau_s: float = 0.0
     """First-order motor time constant [s], >= 0; 0 = off (forces follow the command instantly)."""
+    motor_efficiency: tuple[float, float] = (1.0, 1.0)
+    """Fraction of its (clipped) command each motor (pair) delivers, (front f1, rear f2), each in (0, 1]: a weak
+    motor (worn rotor, tired ESC). Its force limit shrinks with it (``efficiency * f_max``). The controllers do not
+    know it: the attitude loop's integrator has to absorb the torque it causes, the altitude loop the lost lift."""
 
     def __post_init__(self) -> None:
+        eff = self.motor_efficiency
+        if (
+            not isinstance(eff, tuple)
+            or len(eff) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 < v <= 1.0 for v in eff)
+        ):
+            raise ValueError(f"PlantParams.motor_efficiency must be two numbers in (0, 1] (front, rear), got {eff!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name == "f_max" and value is None:
+            if (f.name == "f_max" and value is None) or f.name == "motor_efficiency":
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"PlantParams.{f.name} must be a number, got {value!r}")
@@ -84,6 +95,11 @@ class PlantParams:
             raise ValueError(f"PlantParams.f_max must be > 0 or None, got {self.f_max!r}")
         if self.motor_tau_s < 0:
             raise ValueError(f"PlantParams.motor_tau_s must be >= 0, got {self.motor_tau_s!r}")
+
+    @property
+    def weak_motor(self) -> bool:
+        """A motor delivers less than its command (``motor_efficiency`` != (1, 1))."""
+        return self.motor_efficiency != (1.0, 1.0)
 
     @property
     def hover_force_n(self) -> float:
@@ -183,9 +199,12 @@ class Plant:
     ``motor_tau_s > 0`` the two motor forces are extra states, ``f_i' = (f_i_cmd - f_i) / tau``, integrated with the
     body in the same RK4 (steps longer than ``tau / 2`` are split into equal sub-steps so the lag stays stable).
 
+    A weak motor (``motor_efficiency``) delivers that fraction of its clipped command (the lag, if any, converges to
+    it).
+
     Attributes (read-only properties): ``state`` (:class:`PlanarState`), ``t`` [s], ``motor_forces`` (f1, f2) [N]
-    actually acting, ``motor_commands`` (f1, f2) [N] after clipping, ``clipped`` (the last step's command was
-    clipped), ``clip_count`` (steps whose command was clipped), ``params``.
+    actually acting, ``motor_commands`` (f1, f2) [N] after clipping (before the efficiency), ``clipped`` (the last
+    step's command was clipped), ``clip_count`` (steps whose command was clipped), ``params``.
     """
 
     __slots__ = ("_params", "_y", "_t", "_f", "_fcmd", "_clipped", "_clip_count")
@@ -283,7 +302,8 @@ class Plant:
         if not (math.isfinite(u1_cmd) and math.isfinite(u2_cmd)):
             raise ValueError(f"command must be finite, got u1_cmd={u1_cmd!r}, u2_cmd={u2_cmd!r}")
         p = self._params
-        if p.f_max is None and p.motor_tau_s == 0.0:
+        weak = p.weak_motor
+        if p.f_max is None and p.motor_tau_s == 0.0 and not weak:
             # Ideal actuators: the forces are the exact mix of the command; integrate (u1, u2) directly.
             self._fcmd = self._f = mix(u1_cmd, u2_cmd, p.l)
             self._clipped = False
@@ -294,6 +314,8 @@ class Plant:
         self._fcmd = (f1c, f2c)
         self._clipped = clipped
         self._clip_count += clipped
+        if weak:  # what the motors deliver of their command
+            f1c, f2c = f1c * p.motor_efficiency[0], f2c * p.motor_efficiency[1]
         if p.motor_tau_s == 0.0:
             self._f = (f1c, f2c)
             u1, u2 = unmix(f1c, f2c, p.l)

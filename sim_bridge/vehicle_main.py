@@ -16,11 +16,16 @@ STATUSTEXTs of events since the last sync point), then ``NAMED_VALUE_INT(time_bo
 published seq or -1)`` (the name arrives as "lk_pose_se": the field is char[10]), then ``ATTITUDE(time_boot_ms=T_ms)``,
 in this order and in one datagram. The vehicle then handles incoming messages (commands are acknowledged at once) and
 advances physics to the next sync point only after a SET_ATTITUDE_TARGET with ``time_boot_ms >= T_ms``; while it
-waits it re-sends the pending NAMED_VALUE_INT + ATTITUDE every ``lockstep.resend_s`` of wall time (and a HEARTBEAT
-every wall-clock second, so a client that waits for a heartbeat before answering can start). After
+waits it re-sends the pending NAMED_VALUE_INT + ATTITUDE every ``lockstep.resend_s`` of wall time (and, until a client
+first answers, a HEARTBEAT every wall-clock second, so a client that waits for a heartbeat before answering can
+start). After
 ``lockstep.timeout_s`` of silence from a client that had answered it runs in real time (sync messages continue) until
 answers resume. All vehicle clocks (``time_boot_ms``, TIMESYNC, mocap ``t_capture_ns``/``t_publish_ns``) are then
 the simulated clock.
+
+Reboot fault (``[sim] reboot_at_s``, ``SimVehicle._reboot``): the autopilot goes silent with the motors off for
+``reboot_duration_s`` while the world (physics, mocap) goes on, in sim time without syncs in lockstep, then boots
+afresh with ``time_boot_ms`` from 0. The mocap runs on the world clock, which the reboot does not restart.
 """
 
 from __future__ import annotations
@@ -84,11 +89,19 @@ _SENSORS = (
     | M.MAV_SYS_STATUS_SENSOR_BATTERY
 )
 _STATUSTEXT_MIN_INTERVAL_S = 1.0
+_NEVER = 1 << 62
 MAX_INTERVAL_US = 2**31 - 1
 """Largest message interval the vehicle accepts (MESSAGE_INTERVAL.interval_us is an int32)."""
 LK_POSE_SEQ_NAME = "lk_pose_seq"
 LK_POSE_SEQ_WIRE = LK_POSE_SEQ_NAME.encode()[:10]
 """docs/contracts.md names it "lk_pose_seq", but NAMED_VALUE_INT.name is char[10]: the wire carries "lk_pose_se"."""
+UNSIGNED_ACCEPTED = {
+    # PX4 src/modules/mavlink/mavlink_sign_control.cpp, unsigned_messages[]
+    "px4": (M.MAVLINK_MSG_ID_RADIO_STATUS, M.MAVLINK_MSG_ID_ADSB_VEHICLE, M.MAVLINK_MSG_ID_COLLISION),
+    # ArduPilot libraries/GCS_MAVLink/GCS_Signing.cpp, accept_list[]
+    "ardupilot": (M.MAVLINK_MSG_ID_RADIO_STATUS, M.MAVLINK_MSG_ID_RADIO),
+}
+"""Messages each autopilot accepts unsigned (or badly signed) even when signing is required."""
 
 
 class SimVehicle:
@@ -104,11 +117,12 @@ class SimVehicle:
         self.sysid = cfg.mavlink.system_id
         self.compid = cfg.mavlink.component_id
         self.lockstep = cfg.lockstep.enabled
-        defaults = {mid: (name, getattr(cfg.telemetry, key)) for key, (mid, name) in STREAM_IDS.items()}
-        self.scheduler = RateScheduler(
-            defaults, min_interval_ns=max(self.sim.dt_ns, 1_000_000 if self.lockstep else 0), sync_id=ID_ATTITUDE
-        )
-        self.sync = LockstepSync(cfg.lockstep.timeout_s, cfg.lockstep.resend_s)
+        self.scheduler, self.sync = self._fresh_streams()
+        reboot = cfg.sim.reboot_at_s
+        self._reboot_ns = _NEVER if reboot is None else round(reboot * 1e9)
+        """Sim time of the ``[sim] reboot_at_s`` fault on the autopilot's clock (``sim.t_ns``)."""
+        self._world_offset_ns = 0
+        """World clock (physics, mocap) minus the autopilot's clock: 0 until a reboot restarts the latter."""
         self._thread: threading.Thread | None = None
         self._session = None
         self.mocap = None
@@ -123,6 +137,10 @@ class SimVehicle:
             "dropped_steps": 0,
             "statustext": 0,
             "handler_errors": 0,
+            "reboots": 0,
+            "dropped_while_down": 0,
+            "setup_signing": 0,
+            "setup_signing_refused": 0,
         }
         self._clients: set[tuple[int, int]] = set()
         self._reject_text_t: dict[str, float] = {}
@@ -143,6 +161,7 @@ class SimVehicle:
             M.MAVLINK_MSG_ID_PARAM_SET: self._on_param_set,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
+            M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
         }
         self._builders = {
             ID_HEARTBEAT: self._msg_heartbeat,
@@ -164,6 +183,9 @@ class SimVehicle:
                 tcp_port=m.tcp_port,
                 tcp_bind=m.tcp_bind,
                 peer_timeout_s=m.peer_timeout_s,
+                signing_key_file=m.signing_key_file,
+                require_signing=m.require_signing,
+                unsigned_allowed=UNSIGNED_ACCEPTED.get(self.flavour.name, ()),
             )
             if cfg.mocap.enabled:
                 self._open_mocap()
@@ -176,6 +198,15 @@ class SimVehicle:
         # the per-sync-point messages are built once and refilled (pymavlink packs from the attributes)
         self._att_msg = enc.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._nvi_msg = enc.named_value_int_encode(0, LK_POSE_SEQ_WIRE, -1)
+
+    def _fresh_streams(self) -> tuple[RateScheduler, LockstepSync]:
+        """Stream rates and lockstep state as at boot (the config's defaults, nothing asked, no answer seen)."""
+        cfg = self.cfg
+        defaults = {mid: (name, getattr(cfg.telemetry, key)) for key, (mid, name) in STREAM_IDS.items()}
+        scheduler = RateScheduler(
+            defaults, min_interval_ns=max(self.sim.dt_ns, 1_000_000 if self.lockstep else 0), sync_id=ID_ATTITUDE
+        )
+        return scheduler, LockstepSync(cfg.lockstep.timeout_s, cfg.lockstep.resend_s)
 
     def _open_mocap(self) -> None:
         cfg = self.cfg
@@ -199,6 +230,12 @@ class SimVehicle:
             attitude_noise_rad=mc.attitude_noise_rad,
             dropouts=mc.dropouts,
             seed=mc.seed,
+            occlusion_rate_hz=mc.occlusion_rate_hz,
+            occlusion_mean_s=mc.occlusion_mean_s,
+            occlusion_max_s=mc.occlusion_max_s,
+            occlusion_mode=mc.occlusion_mode,
+            jumps=mc.pose_jumps(),
+            psi_line_rad=cfg.psi_line_rad,
         )
         log.info(
             "mocap: publishing %s at %.0f Hz on zenoh %s", self.mocap.key, mc.rate_hz, list(z.listen) or list(z.connect)
@@ -272,6 +309,7 @@ class SimVehicle:
         out = {
             "autopilot": self.flavour.name,
             "sim_time_s": sim.t,
+            "world_time_s": (sim.t_ns + self._world_offset_ns) * 1e-9,
             "wall_time_s": wall,
             "realtime_factor": sim.t / wall if wall > 0 else None,
             "steps": sim.steps,
@@ -324,6 +362,12 @@ class SimVehicle:
         att = sched.stream(ID_ATTITUDE)
         step = sim.step
         while not stop.is_set():
+            if sim.t_ns >= self._reboot_ns:
+                self._reboot()
+                mocap_started = True
+                sched, sync = self.scheduler, self.sync
+                att = sched.stream(ID_ATTITUDE)
+                continue
             if lockstep:
                 if sched.is_due(ID_ATTITUDE, sim.t_ns):
                     self._sync_point()
@@ -338,7 +382,7 @@ class SimVehicle:
                     self._pace()
                 else:
                     # answered: run the physics up to the next sync point in one tight loop
-                    target = att.next_due_ns
+                    target = min(att.next_due_ns, self._reboot_ns)
                     while sim.t_ns < target:
                         step()
                         if sim.t_ns >= self._mocap_next_ns:
@@ -367,9 +411,69 @@ class SimVehicle:
         if t_ns < self._mocap_next_ns:
             return
         pos, q = self.sim.true_pose()
-        stamp = t_ns if self.lockstep else time.time_ns()
-        mocap.update(t_ns, pos, q, stamp)
-        self._mocap_next_ns = _mocap_next_event_ns(mocap)
+        # the mocap is its own system: it runs on the world clock, which a reboot of the autopilot does not restart
+        offset = self._world_offset_ns
+        world_ns = t_ns + offset
+        stamp = world_ns if self.lockstep else time.time_ns()
+        mocap.update(world_ns, pos, q, stamp)
+        self._mocap_next_ns = _mocap_next_event_ns(mocap) - offset
+
+    # -- the reboot fault ([sim] reboot_at_s) -------------------------------------------------------------------------
+    def _reboot(self) -> None:
+        """The autopilot goes down for ``reboot_duration_s`` and boots afresh; the world goes on meanwhile.
+
+        While down: no MAVLink leaves the vehicle and what arrives is read and dropped (counted); the motors are off,
+        so a flying vehicle falls (ground contact as always); the mocap keeps publishing. Real time: the silent
+        time passes on the wall clock. Lockstep: there is nobody to sync with, so the world runs through the
+        silent time in sim time as fast as it can (deterministic: no wall clock is involved), and the boot starts a
+        new handshake at T = 0 (docs/contracts.md; before its first answer the vehicle waits indefinitely). The boot
+        (``VehicleSim.boot``): time_boot_ms from 0, parameters and stream rates from the config, disarmed, default
+        mode, same system id; the mocap clock (the world's) is not restarted.
+        """
+        sim = self.sim
+        cfg = self.cfg
+        self._reboot_ns = _NEVER
+        self.counters["reboots"] += 1
+        t_world = (sim.t_ns + self._world_offset_ns) * 1e-9
+        log.warning("fault: autopilot reboot at t = %.3f s (world): silent for %.3f s", t_world,
+                    cfg.sim.reboot_duration_s)
+        sim.power_off()
+        end_ns = sim.t_ns + round(cfg.sim.reboot_duration_s * 1e9)
+        ep = self.endpoint
+        stop = self._stop
+        wall0 = time.monotonic()
+        k0 = sim.steps
+        dt = sim.dt
+        n = 0
+        while sim.t_ns < end_ns and not stop.is_set():
+            if self.lockstep:
+                if n % 50 == 0:
+                    self.counters["dropped_while_down"] += len(ep.poll())
+            else:
+                deadline = wall0 + (sim.steps - k0 + 1) * dt
+                while True:
+                    self.counters["dropped_while_down"] += len(ep.poll())
+                    now = time.monotonic()
+                    if now >= deadline:
+                        break
+                    ep.wait(deadline - now)
+            sim.step()
+            self._feed_mocap()
+            n += 1
+        # a fresh boot: the autopilot's clock restarts, the world's does not
+        self._world_offset_ns += sim.t_ns
+        self._mocap_next_ns -= sim.t_ns
+        sim.boot()
+        self.autopilot = sim.autopilot
+        self.params = sim.params
+        self.scheduler, self.sync = self._fresh_streams()
+        self._clients.clear()
+        self._reject_text_t.clear()
+        self._last_hb_wall = 0.0
+        self._wall0 = time.monotonic()
+        self._k0 = sim.steps
+        log.warning("fault: autopilot rebooted at t = %.3f s (world): time_boot_ms from 0, disarmed, %s",
+                    self._world_offset_ns * 1e-9, self.autopilot.mode.key)
 
     def _pace(self) -> None:
         """Real time: handle messages until the wall-clock time of the next step."""
@@ -442,7 +546,10 @@ class SimVehicle:
                 ep.send(self._msg_lk_seq(t_ms))
                 ep.send(self._msg_attitude())
                 ep.flush()
-            if now - self._last_hb_wall >= 1.0:
+            if not sync.had_answer and now - self._last_hb_wall >= 1.0:
+                # only before the first answer (a client that waits for a heartbeat can start): afterwards a
+                # wall-clock heartbeat would reach the client at a wall-timed sim time with the armed / mode state it
+                # acts on, and a slow client's flight would no longer be deterministic (found by the fault campaign)
                 self._last_hb_wall = now
                 ep.send(self._msg_heartbeat())
             timeout = min(sync.next_wall_deadline(now), self._last_hb_wall + 1.0, now + 0.05) - now
@@ -784,6 +891,51 @@ class SimVehicle:
             return  # a reply to someone else's request, or our own
         self.counters["timesync"] += 1
         self.endpoint.send(self._enc.timesync_encode(self.sim.t_ns, m.ts1))
+
+    # -- signing ----------------------------------------------------------------------------------------------------
+    def _on_setup_signing(self, m) -> None:
+        """SETUP_SIGNING (256): install the key and its initial timestamp, sign from now on, save the key to
+        ``mavlink.signing_key_file`` if one is configured; an all-zero key switches signing off.
+
+        It gets here only past the signing check (while a key is installed and signing is required: only a frame
+        signed with the current key). As the autopilots do: ArduPilot refuses it while armed ("ERROR: Won't setup
+        signing when armed") and starts its signing clock one minute after the given timestamp (GCS_Signing.cpp
+        ``load_signing_key``); PX4 takes the timestamp as given and refuses to clear the key with a SETUP_SIGNING
+        that is not correctly signed (mavlink_sign_control.cpp ``check_for_signing``). Neither answers it.
+        """
+        if not self._for_us(m):
+            return
+        ep = self.endpoint
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        key = bytes(m.secret_key)
+        stamp = int(m.initial_timestamp)
+        blank = not any(key)  # interfaces.mavlink_signing.is_blank: signing off, whatever the timestamp
+        refused = None
+        if self.flavour.name == "ardupilot" and self.autopilot.armed:
+            refused = "ERROR: Won't setup signing when armed"
+        elif self.flavour.name == "px4" and blank and ep.signing_enabled and not m.get_signed():
+            refused = "SETUP_SIGNING blank key rejected: message must be signed"
+        if refused is not None:
+            self.counters["setup_signing_refused"] += 1
+            log.warning("SETUP_SIGNING from sys %d comp %d refused: %s", src[0], src[1], refused)
+            self.autopilot.events.append((M.MAV_SEVERITY_WARNING, refused))
+        else:
+            if self.flavour.name == "ardupilot":
+                stamp += 60 * 100_000
+            problem = ep.install_signing_key(key, stamp)
+            self.counters["setup_signing"] += 1
+            saved = f", saved to {ep.signing_key_file}" if ep.signing_key_file and problem is None else ""
+            if blank:
+                log.info("MAVLink signing off: SETUP_SIGNING with the all-zero key from sys %d comp %d%s", *src, saved)
+            else:
+                log.info("MAVLink signing key installed by SETUP_SIGNING from sys %d comp %d%s; %s", *src, saved,
+                         ep.policy_text())
+            if problem is not None:
+                log.warning("%s", problem)
+                self.autopilot.events.append((M.MAV_SEVERITY_ERROR, "Failed to save signing key"))
+        del key
+        if self.autopilot.events and not self.lockstep:
+            self._flush_events()
 
 
 def _mocap_next_event_ns(mocap) -> int:

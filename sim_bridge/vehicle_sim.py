@@ -81,14 +81,18 @@ class VehicleSim:
         self._bias = cfg.sensors.attitude_bias_rad
         self.battery = Battery(cfg.battery)
         self._mg = plant_params.m * plant_params.g
-        self._J = plant_params.J
+        self._J = cfg.airframe.autopilot_inertia_kgm2
+        """The torque scale of the attitude loop: the inertia it is tuned for (the true one unless configured)."""
+        self.powered = True
+        """False while the autopilot is down (``[sim] reboot_at_s``): motors off, no demand computed."""
+        self.boots = 1
         self.u1_cmd = 0.0
         self.u2_cmd = 0.0
         self.thrust_cmd = 0.0
         af = self.airframe
         self.est = self.estimator.estimate(af.th, af.thd)
         """(roll, pitch, yaw offset from psi_line, pitch rate): the autopilot's current estimate."""
-        n_delay = round(cfg.sensors.telemetry_latency_s / self.dt)
+        n_delay = self._delay_n = round(cfg.sensors.telemetry_latency_s / self.dt)
         self._delay = DelayLine(n_delay) if n_delay > 0 else None
         self._delayed: TelemetryView | None = None
         self._impacts = 0
@@ -101,9 +105,9 @@ class VehicleSim:
         af = self.airframe
         dt = self.dt
         roll, pitch, yawo, rate = self.est
-        d = self.autopilot.update(self.t_ns * 1e-9, dt, af.z, af.zd, pitch, af.on_ground)
         ctrl = self.controller
-        if d.motors_on:
+        d = self.autopilot.update(self.t_ns * 1e-9, dt, af.z, af.zd, pitch, af.on_ground) if self.powered else None
+        if d is not None and d.motors_on:
             thrust = d.thrust
             u1 = thrust * af.force_per_thrust_n
             if af.on_ground:
@@ -125,7 +129,7 @@ class VehicleSim:
         self.t_ns += self.dt_ns
         steps = self.steps = self.steps + 1
         if steps % _BATTERY_EVERY == 0:
-            self.battery.update(dt * _BATTERY_EVERY, (af.f1 + af.f2) / self._mg, d.motors_on)
+            self.battery.update(dt * _BATTERY_EVERY, (af.f1 + af.f2) / self._mg, d is not None and d.motors_on)
         est = self.estimator
         self.est = (0.0, af.th + self._bias, 0.0, af.thd) if not est.noisy else est.estimate(af.th, af.thd)
         if af.impacts != self._impacts:
@@ -138,6 +142,40 @@ class VehicleSim:
                 self.autopilot.events.append((2, "Battery critical"))
         if self._delay is not None:
             self._delayed = self._delay.push(self._view_now())
+
+    # -- reboot (fault) ---------------------------------------------------------------------------------------------
+    def power_off(self) -> None:
+        """The autopilot goes down: from the next step the motors are off and nothing is controlled."""
+        self.powered = False
+        self.controller.reset()
+        self.thrust_cmd = self.u1_cmd = self.u2_cmd = 0.0
+
+    def boot(self) -> None:
+        """A fresh boot of the emulated autopilot on the same airframe: its clock (``t_ns``) restarts at 0, the
+        parameters come from the config again, disarmed in the flavour's default mode. The world (airframe state,
+        battery, sensor errors) is untouched; the caller keeps the world clock."""
+        cfg = self.cfg
+        self.t_ns = 0
+        self.params = cfg.param_table()
+        self.controller = PitchRateController(cfg.attitude_control)
+        self.autopilot = Autopilot(
+            self.flavour,
+            self.params,
+            emulation=cfg.emulation,
+            vertical=cfg.vertical_control,
+            g=self.airframe.params.g,
+            psi_line=self.psi_line,
+            t0=0.0,
+            on_ground=self.airframe.on_ground,
+            start_in_offboard=False,
+        )
+        self._vertical = self.autopilot.vertical
+        self.thrust_cmd = self.u1_cmd = self.u2_cmd = 0.0
+        if self._delay is not None:
+            self._delay = DelayLine(self._delay_n)
+            self._delayed = self._delay.push(self._view_now())
+        self.powered = True
+        self.boots += 1
 
     # -- views ------------------------------------------------------------------------------------------------------
     def _view_now(self) -> TelemetryView:

@@ -56,7 +56,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except (ValueError, OSError) as exc:
         # Configuration and I/O errors are the user's to fix: one clear line, no traceback.
-        print(f"pvtol {args.command}: error: {exc}", file=sys.stderr)
+        text = str(exc)
+        if isinstance(exc, OSError) and exc.strerror and exc.filename and str(exc.filename) in exc.strerror:
+            text = f"[Errno {exc.errno}] {exc.strerror}"  # our messages already name the file: do not repeat it
+        print(f"pvtol {args.command}: error: {text}", file=sys.stderr)
         return 2
 
 

@@ -1,8 +1,9 @@
 """``pvtol faults``: every law against a matrix of faults, in lockstep, on the simulated vehicle.
 
-A fault is a vehicle-config override (mocap latency/rate/dropouts, true vs reported hover thrust, mass, ``eps``:
-sections of ``sim_bridge.config.VehicleConfig``) and/or a MAVLink fault injected by a
-:class:`sim_bridge.udp_relay.LossyRelay` between the vehicle and the offboard loop.
+A fault is a vehicle-config override (sections of ``sim_bridge.config.VehicleConfig``: mocap latency / rate /
+dropouts / occlusion bursts / frozen pose / pose jumps, true vs reported hover thrust, mass, inertia, ``eps``, a weak
+motor, an autopilot reboot mid-flight) and/or a MAVLink fault injected by a :class:`sim_bridge.udp_relay.LossyRelay`
+between the vehicle and the offboard loop (loss, latency, jitter, duplication, reordering).
 
 Model errors are set up so that each one is exactly one error:
 
@@ -11,6 +12,11 @@ Model errors are set up so that each one is exactly one error:
 - ``mass+20%``: a 1.2 kg vehicle with the same motors (true hover thrust 0.6), reporting the nominal 0.5 hover
   thrust; the laws keep ``m = 1 kg``. The force reaches the vehicle exactly as commanded; the mass is wrong.
 - ``eps+-0.05``: the plant's thrust/torque coupling, which the laws (except where they model it) ignore.
+- ``inertia+-50%``: true J 1.5 / 0.5 kg m^2 while the laws *and* the emulated autopilot's attitude loop assume 1
+  (``airframe.tuned_inertia_kgm2 = 1``): the pitch loop runs 1/1.5 (2x) as fast as tuned. (With the autopilot tuned
+  for the true J, its inner loop hides the error from the laws entirely.)
+- ``weak-motor-front-80%``: the front motor pair delivers 80 % of its command (``airframe.motor_efficiency``); the
+  autopilot's rate integrator absorbs the torque, the lost lift (~11 % at hover) is the altitude loop's.
 
 Flights run in worker processes, at most two at a time (two cores; each flight is a vehicle process and a loop).
 """
@@ -34,14 +40,16 @@ import numpy as np
 
 LAWS = ("lb", "nlb", "ns", "hsc")
 REPORTED_HOVER = 0.5
-# Lockstep settings of a flight behind the relay. The vehicle re-sends a lost sync after FAULT_RESEND_S of wall time.
-# A lost *answer* (SET_ATTITUDE_TARGET) is not recovered by the re-send: the offboard ticker
-# (offboard/ticker.py, ``wait_attitude_after(self._last_ms)``) ignores a re-sent ATTITUDE for a time it already
-# answered, so the vehicle waits ``lockstep.timeout_s``, drops to real time (holding the last setpoint) and returns
-# to lockstep on the next answer. With the default 1 s that is ~1 s of wall time per lost answer (a 1 % loss quick
-# flight took 96 s instead of 14 s); FAULT_TIMEOUT_S makes a lost answer what it is on a real link: the vehicle
-# holds the previous setpoint for ~0.1 s more (wall-clock timed, so not deterministic). 0.03 s was tried: under
-# two parallel flights the vehicle then dropped to real time so often that the loop's 0.2 s staleness failsafes fired.
+# Lockstep settings of a flight behind a *lossy* relay (the other relay faults keep the defaults). A lost sync
+# (ATTITUDE / NAMED_VALUE_INT, downlink) is re-sent by the vehicle after FAULT_RESEND_S of wall time instead of 0.1 s.
+# A lost *answer* (SET_ATTITUDE_TARGET, uplink) is re-sent by the offboard LockstepTicker (offboard/ticker.py,
+# ``resend_s`` = 0.15 s of wall time while the vehicle's clock stands still; a duplicate is harmless), but that
+# re-send comes *after* FAULT_TIMEOUT_S: a lost answer still drops the vehicle to real time after 0.1 s of wall
+# time; it holds the previous setpoint through one sync interval of real-time physics, and the loop's answer to the
+# next sync brings it back to lockstep (wall-clock timed, so not deterministic). A timeout above 0.15 s would keep a
+# once-lost answer in lockstep (deterministic) at 0.15 s of wall time each. The 0.1 s dates from before the ticker
+# re-sent, against the 1 s default (a 1 % loss quick flight took 96 s instead of 14 s); 0.03 s was tried: under two
+# parallel flights the vehicle then dropped to real time so often that the loop's 0.2 s staleness failsafes fired.
 FAULT_RESEND_S = 0.01
 FAULT_TIMEOUT_S = 0.1
 
@@ -61,53 +69,113 @@ def _model(name: str, *, mass: float = 1.0, hover: float = REPORTED_HOVER, eps: 
 
 
 def dropout_start_s(mission_start_s: float = 12.0) -> float:
+    """Sim time the timed faults (dropouts, frozen pose, jumps, reboot) start at: inside the mission phase."""
     return mission_start_s
 
 
+OCCLUSIONS = {"occlusion_rate_hz": 2.0, "occlusion_mean_s": 0.04, "occlusion_max_s": 0.15,
+              "occlusion_mode": "untracked"}
+"""``mocap-occlusions``: on average two bursts a second of ~5 frames at 120 Hz, at most 18 (0.15 s, below the
+loop's 0.2 s mocap timeout), the whole flight long."""
+REBOOT_DURATION_S = 2.0
+
+
 def fault_matrix() -> list[Fault]:
-    """The campaign's faults (the issue's minimum set); ``nominal`` first."""
+    """The campaign's faults (the issue's set); ``nominal`` first."""
     t_drop = dropout_start_s()
     return [
         Fault("nominal"),
         Fault("mavlink-loss-10%", relay={"loss_up": 0.10, "loss_down": 0.10}),
         Fault("mavlink-loss-30%", relay={"loss_up": 0.30, "loss_down": 0.30}),
+        # In lockstep latency and jitter change nothing but wall time (each sync waits for its answer: ~2 x latency
+        # per tick, 7750 ticks in a quick flight), so these cells check that the handshake survives a slow,
+        # reordering link and must fly exactly like ``nominal``; 20 ms took over 5 min of wall time per flight.
+        Fault("mavlink-latency-5ms", relay={"latency_s": 0.005}),
+        Fault("mavlink-jitter-5ms", relay={"latency_s": 0.001, "jitter_s": 0.005}),
+        Fault("mavlink-dup-10%", relay={"duplicate_p": 0.10}),
+        Fault("mavlink-reorder-10%", relay={"reorder_p": 0.10}),
         Fault("mocap-latency-20ms", {"mocap": {"latency_s": 0.020}}),
         Fault("mocap-latency-50ms", {"mocap": {"latency_s": 0.050}}),
         Fault("mocap-rate-30Hz", {"mocap": {"rate_hz": 30.0}}),
         Fault("mocap-rate-240Hz", {"mocap": {"rate_hz": 240.0}}),
         Fault("mocap-dropout-0.5s", {"mocap": {"dropouts": [[t_drop, 0.5, "untracked"]]}}),
         Fault("mocap-dropout-2s", {"mocap": {"dropouts": [[t_drop, 2.0, "untracked"]]}}),
+        Fault("mocap-occlusions", {"mocap": dict(OCCLUSIONS)}),
+        Fault("mocap-frozen-0.5s", {"mocap": {"dropouts": [[t_drop, 0.5, "frozen"]]}}),
+        Fault("mocap-jump-x0.2m", {"mocap": {"jumps": [[t_drop, 0.0, 0.2, 0.0]]}}),
+        Fault("mocap-swap-z0.2m-1s", {"mocap": {"jumps": [[t_drop, 1.0, 0.0, 0.2]]}}),
         _model("hover+20%", hover=0.6),
         _model("hover-20%", hover=0.4),
         _model("mass+20%", mass=1.2, hover=0.6),
         _model("mass-20%", mass=0.8, hover=0.4),
         _model("eps+0.05", eps=0.05),
         _model("eps-0.05", eps=-0.05),
+        Fault("inertia+50%", {"airframe": {"inertia_kgm2": 1.5, "tuned_inertia_kgm2": 1.0}}),
+        Fault("inertia-50%", {"airframe": {"inertia_kgm2": 0.5, "tuned_inertia_kgm2": 1.0}}),
+        Fault("weak-motor-front-80%", {"airframe": {"motor_efficiency": [0.8, 1.0]}}),
+        Fault("vehicle-reboot", {"sim": {"reboot_at_s": t_drop, "reboot_duration_s": REBOOT_DURATION_S}}),
     ]
 
 
 FAULTS = {f.name: f for f in fault_matrix()}
 # (mocap rate 120 Hz is the default, i.e. ``nominal``.)
 
+MC_P = {"dropout": 0.10, "occlusions": 0.50, "frozen": 0.05, "jump": 0.10, "weak_motor": 0.10, "reboot": 0.02}
+"""Monte Carlo: probability of each episodic fault in one draw (docs/readme/75-faults.md)."""
+
 
 def random_fault(rng: random.Random, index: int) -> Fault:
-    """A random combination for Monte Carlo: each dimension drawn independently within the matrix's ranges."""
-    loss = rng.choice([0.0, 0.0, 0.05, 0.10, 0.20])
-    latency = rng.uniform(0.0, 0.05)
-    rate = rng.choice([30.0, 60.0, 120.0, 240.0])
-    mass = rng.uniform(0.8, 1.2)
-    hover_scale = rng.uniform(0.8, 1.2)  # true hover thrust / nominal, motors unchanged apart from it
-    eps = rng.uniform(-0.05, 0.05)
+    """A random, realistic combination for Monte Carlo (distributions in docs/readme/75-faults.md).
+
+    The continuous errors are drawn every time, at the size a lab that calibrated its vehicle sees: the hover thrust
+    is the calibrated one (PX4's hover-thrust estimate) to N(0, 2 %) truncated at +-5 % (the laws' altitude loop of
+    Eq. 9 has no integral action, so the lift error is the one that matters: +-20 % failed every law), the mass
+    (battery, payload) +-10 % with that calibration (so it scales nothing but the motor limit: the thrust map goes
+    through the hover thrust), the inertia +-20 % with the autopilot tuned for J = 1, eps +-0.03, mocap latency
+    5-30 ms at 100/120/240 Hz, MAVLink loss 0-5 %. The episodic faults come with the probabilities of ``MC_P``.
+    """
+    loss = rng.choice([0.0, 0.0, 0.0, 0.01, 0.02, 0.05])
+    latency = rng.uniform(0.005, 0.030)
+    rate = rng.choice([100.0, 120.0, 240.0])
+    mass = rng.uniform(0.9, 1.1)
+    hover_scale = 1.0 + max(-0.05, min(0.05, rng.gauss(0.0, 0.02)))  # true hover thrust / reported
+    inertia = rng.uniform(0.8, 1.2)
+    eps = rng.uniform(-0.03, 0.03)
     mocap: dict = {"latency_s": round(latency, 4), "rate_hz": rate, "seed": index}
-    if rng.random() < 0.3:
-        mocap["dropouts"] = [[dropout_start_s() + rng.uniform(0.0, 5.0), rng.choice([0.2, 0.5, 1.0, 2.0]),
-                              "untracked"]]
-    hover = REPORTED_HOVER * mass * hover_scale
+    airframe: dict = {"mass_kg": round(mass, 4), "hover_thrust": round(REPORTED_HOVER * hover_scale, 4),
+                      "inertia_kgm2": round(inertia, 4), "tuned_inertia_kgm2": 1.0, "eps": round(eps, 4)}
+    vehicle: dict = {"mocap": mocap, "airframe": airframe, "params": [["MPC_THR_HOVER", REPORTED_HOVER]]}
+    tags = []
+    t0 = dropout_start_s()
+    dropouts = []
+    if rng.random() < MC_P["dropout"]:
+        d = rng.choice([0.1, 0.2, 0.5, 1.0])
+        dropouts.append([round(t0 + rng.uniform(0.0, 5.0), 3), d, "untracked"])
+        tags.append(f"drop {d}s")
+    if rng.random() < MC_P["frozen"]:
+        d = rng.choice([0.1, 0.2, 0.5])
+        dropouts.append([round(t0 + rng.uniform(0.0, 5.0), 3), d, "frozen"])
+        tags.append(f"frozen {d}s")
+    if dropouts:
+        mocap["dropouts"] = dropouts
+    if rng.random() < MC_P["occlusions"]:
+        occ_rate = round(rng.uniform(0.2, 3.0), 2)
+        mocap.update(occlusion_rate_hz=occ_rate, occlusion_mean_s=0.03, occlusion_max_s=0.1)
+        tags.append(f"occl {occ_rate}Hz")
+    if rng.random() < MC_P["jump"]:
+        dx, dz = round(rng.uniform(-0.1, 0.1), 3), round(rng.uniform(-0.1, 0.1), 3)
+        mocap["jumps"] = [[round(t0 + rng.uniform(0.0, 5.0), 3), rng.choice([0.0, 0.5, 1.0]), dx, dz]]
+        tags.append(f"jump ({dx:+.2f},{dz:+.2f})m")
+    if rng.random() < MC_P["weak_motor"]:
+        motor = rng.randrange(2)
+        eff = round(rng.uniform(0.9, 1.0), 3)
+        airframe["motor_efficiency"] = [eff, 1.0] if motor == 0 else [1.0, eff]
+        tags.append(f"{'front' if motor == 0 else 'rear'} motor x{eff:.2f}")
+    if rng.random() < MC_P["reboot"]:
+        vehicle["sim"] = {"reboot_at_s": round(t0 + rng.uniform(0.0, 5.0), 3), "reboot_duration_s": REBOOT_DURATION_S}
+        tags.append("reboot")
     name = (f"mc{index}: loss {loss:.0%} lat {latency * 1e3:.0f}ms {rate:.0f}Hz m {mass:.2f} "
-            f"hov x{hover_scale:.2f} eps {eps:+.3f}" + (" drop" if "dropouts" in mocap else ""))
-    vehicle = {"mocap": mocap, "airframe": {"mass_kg": round(mass, 4), "hover_thrust": round(hover, 4),
-                                            "eps": round(eps, 4)},
-               "params": [["MPC_THR_HOVER", REPORTED_HOVER]]}
+            f"hov x{hover_scale:.3f} J {inertia:.2f} eps {eps:+.3f}" + "".join(f" {t}" for t in tags))
     relay = {"loss_up": loss, "loss_down": loss, "seed": index} if loss > 0 else None
     return Fault(name, vehicle, relay)
 
@@ -156,8 +224,9 @@ def fly_faulted(controller: str, fault: Fault, *, quick: bool = False, out_dir: 
         if fault.relay is not None:
             relay = stack.enter_context(LossyRelay(0, ("127.0.0.1", off_port), **fault.relay))
             vehicle_port = relay.listen_port
-            overrides = merge(overrides, {"lockstep": {"resend_s": FAULT_RESEND_S,
-                                                          "timeout_s": FAULT_TIMEOUT_S}})
+            if fault.relay.get("loss_up", 0.0) > 0 or fault.relay.get("loss_down", 0.0) > 0:
+                overrides = merge(overrides, {"lockstep": {"resend_s": FAULT_RESEND_S,
+                                                              "timeout_s": FAULT_TIMEOUT_S}})
         tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pvtol-faults-")))
         settings = merge(vehicle_settings(autopilot, udp_port=vehicle_port, local_port=local_port,
                                           zenoh_listen=endpoint, lockstep=True, body=cfg.body), overrides)

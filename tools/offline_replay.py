@@ -55,6 +55,12 @@ the mocap quaternion (estimator ``attitude_source = "mocap"``), and the law flie
 (default the paper's) with mission time 0 at ``mission_start_s`` seconds after the first pose; every tick is a
 MISSION tick. The hover thrust for the thrust map is ``hover_thrust`` (default 0.5).
 
+**Pose source.** By default the poses come from the file (``FilePoses``). ``poses=`` plugs in another
+``PoseSource``: the engine still reads the log for everything else (config, ticks, references, events, the tick
+schedule) and tells the source, in file order, which poses are due (``pose``) and where each tick is (``tick``); the
+source returns the samples the estimator is fed, with their receive times. ``tools.replay_lockstep`` uses this to
+run the same engine on the poses as they arrive over Zenoh (``pvtol replay LOG --lockstep``).
+
 Importable and pure apart from reading ``log_path`` and writing ``out_path``; no clock is read except to time the
 run (``offline_compute_us``, ``wall_s``).
 """
@@ -66,9 +72,10 @@ import itertools
 import json
 import math
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Protocol
 
 from mcap.exceptions import InvalidMagic
 from mcap.records import Channel, Footer, Message, Metadata
@@ -76,6 +83,7 @@ from mcap.stream_reader import StreamReader
 
 from controllers.registry import get as get_law
 from controllers.types import Command, Reference
+from interfaces.pose_wire import PoseSample
 from offboard.command_pipeline import CommandPipeline
 from offboard.config import OffboardConfig, config_from_dict, config_to_dict
 from offboard.estimator import PlanarEstimate, PlanarEstimator
@@ -86,7 +94,7 @@ from offboard.setpoint import AttitudeSetpoint
 from tools.mocap_log import MocapRecord, body_from_topic
 
 __all__ = ["OfflineResult", "OfflineController", "replay_offline", "default_out_path", "iter_log_messages",
-           "DEFAULT_HOVER_THRUST"]
+           "DEFAULT_HOVER_THRUST", "PoseSource", "FilePoses"]
 
 DEFAULT_HOVER_THRUST = 0.5
 """Hover thrust of the thrust map for a mocap-only log when none is given (a log without a vehicle has none)."""
@@ -150,6 +158,38 @@ def default_out_path(log_path: str | Path, controller: str) -> Path:
     """``<log stem>-offline-<law>.mcap`` beside the log."""
     p = Path(log_path)
     return p.with_name(f"{p.stem}-offline-{controller}.mcap")
+
+
+# ------------------------------------------------------------------------------------------------ pose source
+class PoseSource(Protocol):
+    """Where the replay's poses come from. The engine calls ``start(body)`` once the body is known, then, in
+    file order, ``pose(rec)`` for every pose due (a flight log: every logged pose of the body; a mocap-only log:
+    the body's poses up to each tick time) and ``tick()`` at every tick (before its estimate, after its poses).
+    Both return the ``(sample, t_receive_ns)`` to feed to the estimator now, in order."""
+
+    info: dict | None
+    """Recorded in the output's config (``offline.pose_source``); ``None`` records nothing."""
+
+    def start(self, body: str) -> None: ...
+
+    def pose(self, rec: MocapRecord) -> Iterable[tuple[PoseSample, int]]: ...
+
+    def tick(self) -> Iterable[tuple[PoseSample, int]]: ...
+
+
+class FilePoses:
+    """The default source: each due pose is fed as logged, at once."""
+
+    info = None
+
+    def start(self, body: str) -> None:
+        pass
+
+    def pose(self, rec: MocapRecord) -> Iterable[tuple[PoseSample, int]]:
+        return ((rec.to_sample(), rec.t_receive_ns),)
+
+    def tick(self) -> Iterable[tuple[PoseSample, int]]:
+        return ()
 
 
 # ------------------------------------------------------------------------------------------------ the pipeline
@@ -246,19 +286,25 @@ def _with_law(cfg: OffboardConfig, controller: str, params: str | None) -> Offbo
 def replay_offline(log_path: str | Path, controller: str | None = None, params: str | None = None,
                    out_path: str | Path | None = None, *, mission: Mission | str | None = None,
                    mission_start_s: float = 0.0, body: str | None = None, rate_hz: float | None = None,
-                   hover_thrust: float | None = None, write: bool = True, keep_records: bool = True) -> OfflineResult:
+                   hover_thrust: float | None = None, write: bool = True, keep_records: bool = True,
+                   start_s: float | None = None, end_s: float | None = None,
+                   poses: PoseSource | None = None,
+                   default_out: Callable[[Path, str], Path] = default_out_path) -> OfflineResult:
     """Replay ``log_path`` offline through ``controller`` with preset ``params`` (see the module docstring).
 
     ``controller``: a ``controllers.registry`` name; ``None`` = the logged one (``"hsc"`` for a mocap-only log).
     ``params``: a preset of it; ``None`` = the logged preset if the law has it, else its first. ``out_path``:
-    the output flight log (``None`` = ``default_out_path``); ``write=False`` writes nothing. ``keep_records``:
+    the output flight log (``None`` = ``default_out(log_path, law)``, by default ``default_out_path``);
+    ``write=False`` writes nothing. ``keep_records``:
     keep the replayed ticks in ``OfflineResult.records`` (a few kB each: turn it off for long logs; input and
     output are streamed, so memory then stays flat). Mocap-only logs only: ``mission`` (a ``Mission`` or a
     ``pvtol fly --mission`` spec: ``"paper"``, a ``.csv`` trajectory or a ``.toml`` file; default the paper's),
     ``mission_start_s`` [s after the first pose], ``body`` (required if the log has several), ``rate_hz`` (tick
-    rate, default the config's 250 Hz), ``hover_thrust``. Raises ``ValueError`` naming the problem (missing
-    file, not MCAP, no poses, bad law or preset, an option that does not apply to the kind of log); a partial
-    output is removed.
+    rate, default the config's 250 Hz), ``hover_thrust``, ``start_s`` / ``end_s`` (a window of the log, seconds
+    from its first sample, inclusive, as for ``pvtol replay``: the window is then replayed as if it were the
+    log). ``poses``: the pose source (default ``FilePoses``, see ``PoseSource``). Raises ``ValueError`` naming the
+    problem (missing file, not MCAP, no poses, bad law or preset, an option that does not apply to the kind of
+    log); a partial output is removed.
     """
     path = Path(log_path)
     if not path.is_file():
@@ -267,6 +313,17 @@ def replay_offline(log_path: str | Path, controller: str | None = None, params: 
         law = get_law(controller)
         if params is not None and params not in law.presets:
             raise ValueError(f"params must be a preset of {controller!r} {law.presets}, got {params!r}")
+    for name, v in (("start_s", start_s), ("end_s", end_s)):
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"{name} must be >= 0 s, got {v!r}")
+    if start_s is not None and end_s is not None and end_s < start_s:
+        raise ValueError(f"end_s ({end_s}) is before start_s ({start_s})")
+    poses = FilePoses() if poses is None else poses
+    given_out = out_path
+
+    def out_path(law: str) -> Path:
+        return Path(given_out) if given_out is not None else default_out(path, law)
+
     t0 = time.perf_counter()
     state: dict = {}
     messages = iter_log_messages(path, state)
@@ -281,17 +338,18 @@ def replay_offline(log_path: str | Path, controller: str | None = None, params: 
         head.append(_compact(item))
     if first_tick is not None:
         for name, value in (("mission", mission), ("body", body), ("rate_hz", rate_hz),
-                            ("hover_thrust", hover_thrust)):
+                            ("hover_thrust", hover_thrust), ("start_s", start_s), ("end_s", end_s)):
             if value is not None:
                 raise ValueError(f"{name} applies to mocap-only logs; a flight log replays its logged ticks, "
                                  "references and hover thrust")
         if mission_start_s:
             raise ValueError("mission_start_s applies to mocap-only logs; a flight log replays its logged phases")
         stream = itertools.chain(head, [first_tick], (_compact(m) for m in messages))
-        result = _replay_flight(path, stream, state, controller, params, out_path, write, keep_records)
+        result = _replay_flight(path, stream, state, controller, params, out_path, write, keep_records, poses)
     else:
         result = _replay_mocap(path, head, state["truncated"], controller or "hsc", params, out_path, write,
-                               keep_records, mission, mission_start_s, body, rate_hz, hover_thrust)
+                               keep_records, mission, mission_start_s, body, rate_hz, hover_thrust,
+                               (start_s, end_s), poses)
     result.wall_s = time.perf_counter() - t0
     return result
 
@@ -341,10 +399,10 @@ class _Output:
             self._room()
             self.writer.log_tick(rec, log_time_ns=log_time_ns)
 
-    def pose(self, body: str, rec: MocapRecord) -> None:
+    def pose(self, body: str, sample: PoseSample, t_receive_ns: int) -> None:
         if self.writer is not None:
             self._room()
-            self.writer.log_pose(body, rec.to_sample(), rec.t_receive_ns)
+            self.writer.log_pose(body, sample, t_receive_ns)
 
     def close(self, ok: bool) -> Path | None:
         """Finish the file; on failure (``ok`` False) remove it. ``OSError`` if messages were lost."""
@@ -367,8 +425,9 @@ def _offline_event(result: OfflineResult) -> dict:
             "logged_params": result.logged_params}
 
 
-def _replay_flight(path: Path, messages, state: dict, controller: str | None, params: str | None, out_path,
-                   write: bool, keep_records: bool) -> OfflineResult:
+def _replay_flight(path: Path, messages, state: dict, controller: str | None, params: str | None,
+                   out_path: Callable[[str], Path],
+                   write: bool, keep_records: bool, poses: PoseSource) -> OfflineResult:
     topic, config, t_config_ns = next(messages)
     if topic != CONFIG_TOPIC:  # the loop logs its config first
         raise ValueError(f"{path}: flight log does not start with its /pvtol/config message")
@@ -376,15 +435,17 @@ def _replay_flight(path: Path, messages, state: dict, controller: str | None, pa
     cfg = _with_law(logged_cfg, controller or logged_cfg.controller, params)
     result = OfflineResult(path, None, "flight", cfg.controller, cfg.params, logged_cfg.controller,
                            logged_cfg.params)
-    out = _Output(Path(out_path or default_out_path(path, cfg.controller)) if write else None, path)
+    out = _Output(out_path(cfg.controller) if write else None, path)
     ok = False
     try:
         out_cfg = dict(config)
         out_cfg.update(controller=cfg.controller, params=cfg.params)
-        out_cfg["offline"] = _offline_info(path, logged_cfg.controller, logged_cfg.params, "flight")
+        out_cfg["offline"] = _offline_info(path, logged_cfg.controller, logged_cfg.params, "flight",
+                                           **_source_info(poses))
         out.config(out_cfg, t_config_ns)
         out.event(_offline_event(result), t_config_ns)
-        _flight_ticks(path, messages, logged_cfg, cfg, result, out, keep_records)
+        poses.start(logged_cfg.body)
+        _flight_ticks(path, messages, logged_cfg, cfg, result, out, keep_records, poses)
         ok = True
     finally:
         result.out_path = out.close(ok)
@@ -397,9 +458,15 @@ def _replay_flight(path: Path, messages, state: dict, controller: str | None, pa
 
 
 def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: OffboardConfig, result: OfflineResult,
-                  out: _Output, keep_records: bool) -> None:
+                  out: _Output, keep_records: bool, poses: PoseSource) -> None:
     """The replay proper: feed the estimator in file order, run the law in the logged law ticks."""
     pose_topic = f"/mocap/{logged_cfg.body}/pose"
+
+    def feed(fed: Iterable[tuple[PoseSample, int]]) -> None:
+        for sample, t_rx in fed:
+            estimator.update_mocap(sample.t_capture_ns * 1e-9, sample.position_ned, sample.q_frd_ned, sample.tracked)
+            result.poses_used += 1
+            out.pose(logged_cfg.body, sample, t_rx)
     hover = logged_cfg.thrust.hover_thrust
     ctl: OfflineController | None = None
     estimator = PlanarEstimator(cfg.estimator, cfg.psi_line)
@@ -412,10 +479,7 @@ def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: Offboar
         if topic == pose_topic:
             if msg is None:
                 continue
-            sample = msg.to_sample()
-            estimator.update_mocap(sample.t_capture_ns * 1e-9, sample.position_ned, sample.q_frd_ned, sample.tracked)
-            result.poses_used += 1
-            out.pose(logged_cfg.body, msg)
+            feed(poses.pose(msg))
             continue
         if topic == EVENT_TOPIC:
             if msg.get("type") == "prepared" and msg.get("hover_thrust"):
@@ -424,6 +488,7 @@ def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: Offboar
             continue
         if topic != TICK_TOPIC:
             continue
+        feed(poses.tick())
         wall0 = time.perf_counter()
         inputs = msg.get("inputs") or {}
         logged_est = msg.get("estimate")
@@ -482,6 +547,11 @@ def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: Offboar
     result.comparison = cmp.summary()
 
 
+def _source_info(poses: PoseSource) -> dict:
+    info = getattr(poses, "info", None)
+    return {} if info is None else {"pose_source": info}
+
+
 def _offline_info(path: Path, logged_controller, logged_params, mode: str, **extra) -> dict:
     return {"source": str(path), "mode": mode, "logged_controller": logged_controller,
             "logged_params": logged_params, **extra}
@@ -536,12 +606,15 @@ class _Comparison:
 
 
 # ------------------------------------------------------------------------------------------------ mocap-only
-def _replay_mocap(path: Path, messages: list, truncated: bool, controller: str, params: str | None, out_path,
+def _replay_mocap(path: Path, messages: list, truncated: bool, controller: str, params: str | None,
+                  out_path: Callable[[str], Path],
                   write: bool, keep_records: bool, mission, mission_start_s: float, body: str | None,
-                  rate_hz: float | None, hover_thrust: float | None) -> OfflineResult:
+                  rate_hz: float | None, hover_thrust: float | None, window: tuple[float | None, float | None],
+                  poses: PoseSource) -> OfflineResult:
     records = [msg for _, msg, _ in messages if isinstance(msg, MocapRecord)]
     if not records:
         raise ValueError(f"{path}: neither a flight log (no /pvtol/tick messages) nor a mocap log with poses")
+    records = _in_window(records, *window)
     bodies = list(dict.fromkeys(r.body for r in records))
     if body is None:
         if len(bodies) > 1:
@@ -571,17 +644,30 @@ def _replay_mocap(path: Path, messages: list, truncated: bool, controller: str, 
     t_end = (recs[-1].t_capture_ns - t0_ns) * 1e-9
     period = cfg.period_s
     t_first = (tracked[0].t_capture_ns - t0_ns) * 1e-9
-    out = _Output(Path(out_path or default_out_path(path, cfg.controller)) if write else None, path)
+    out = _Output(out_path(cfg.controller) if write else None, path)
     ok = False
     try:
         out_cfg = config_to_dict(cfg)
         out_cfg["mission_repr"] = repr(mission_obj)
         out_cfg["offline"] = _offline_info(path, None, None, "mocap", mission_start_s=mission_start_s,
-                                           hover_thrust=hover, t0_capture_ns=t0_ns)
+                                           hover_thrust=hover, t0_capture_ns=t0_ns, **_window_info(*window),
+                                           **_source_info(poses))
         out.config(out_cfg, t0_ns)
         out.event(_offline_event(result), t0_ns)
         i = k = 0
-        last_pose = None
+        last_pose: PoseSample | None = None
+
+        def feed(fed: Iterable[tuple[PoseSample, int]]) -> None:
+            nonlocal last_pose
+            for smp, t_rx in fed:
+                estimator.update_mocap((smp.t_capture_ns - t0_ns) * 1e-9, smp.position_ned, smp.q_frd_ned,
+                                       smp.tracked)
+                result.poses_used += 1
+                out.pose(body, smp, t_rx)
+                if smp.tracked:
+                    last_pose = smp
+
+        poses.start(body)
         while True:
             t = t_first + k * period  # seconds since the first pose (capture clock)
             t_phase = t - mission_start_s
@@ -591,14 +677,9 @@ def _replay_mocap(path: Path, messages: list, truncated: bool, controller: str, 
             k += 1
             wall0 = time.perf_counter()
             while i < len(recs) and (recs[i].t_capture_ns - t0_ns) * 1e-9 <= t + 1e-12:
-                r = recs[i]
-                smp = r.to_sample()
-                estimator.update_mocap((r.t_capture_ns - t0_ns) * 1e-9, smp.position_ned, smp.q_frd_ned, smp.tracked)
-                result.poses_used += 1
-                out.pose(body, r)
-                if r.tracked:
-                    last_pose = r
+                feed(poses.pose(recs[i]))
                 i += 1
+            feed(poses.tick())
             if t_phase < -1e-12 or not estimator.ready:
                 continue
             t_phase = max(0.0, t_phase)
@@ -630,3 +711,22 @@ def _replay_mocap(path: Path, messages: list, truncated: bool, controller: str, 
         result.warnings.append(f"no tick in the mission window (mission start {mission_start_s} s, log "
                                f"{t_end:.2f} s long): nothing replayed")
     return result
+
+
+def _in_window(records: list[MocapRecord], start_s: float | None, end_s: float | None) -> list[MocapRecord]:
+    """The records with a capture time in [start_s, end_s] s from the log's first sample (``tools.replay``'s
+    window: the first sample of any body)."""
+    if start_s is None and end_s is None:
+        return records
+    t_log0 = min(r.t_capture_ns for r in records)
+    lo = t_log0 + (round(start_s * 1e9) if start_s is not None else 0)
+    hi = t_log0 + round(end_s * 1e9) if end_s is not None else None
+    chosen = [r for r in records if r.t_capture_ns >= lo and (hi is None or r.t_capture_ns <= hi)]
+    if not chosen:
+        span = (max(r.t_capture_ns for r in records) - t_log0) / 1e9
+        raise ValueError(f"window [{start_s}, {end_s}] s holds no samples (the log spans 0 .. {span:.3f} s)")
+    return chosen
+
+
+def _window_info(start_s: float | None, end_s: float | None) -> dict:
+    return {} if start_s is None and end_s is None else {"window_s": [start_s, end_s]}

@@ -169,3 +169,34 @@ def test_lockstep_ticker_resends_the_last_answer_while_the_vehicle_clock_stands_
     assert ticker.next().t == 0.0
     assert ticker.next().t == 0.004
     assert len(resent) == 2 and ticker.resends == 2 and ticker.timeouts == 0
+
+
+def test_lockstep_ticker_follows_a_vehicle_reboot_with_a_continuous_loop_time():
+    class Link:  # the newest ATTITUDE, as MavlinkLink keeps it
+        newest = None
+
+        def wait_attitude_after(self, ms, timeout_s):
+            if self.newest is not None and self.newest.time_boot_ms > ms:
+                return self.newest
+            time.sleep(timeout_s)
+            return None
+
+        def snapshot(self):
+            return SimpleNamespace(attitude=self.newest)
+
+    link = Link()
+    ticker = LockstepTicker(link, FakeMocap(), 1e-4, 0.02, timeout_s=0.05, resend_s=0.01)
+    resent = []
+    ticker.resend = lambda: resent.append(1)
+    link.newest = _att(5000, -1)
+    assert ticker.next().t == 5.0
+    link.newest = _att(4990, -1)  # a late old sync: not a reboot, the clock has not moved
+    assert ticker.next() is None and ticker.reboots == 0 and resent
+    resent.clear()
+    link.newest = _att(0, -1)  # the vehicle rebooted: time_boot_ms restarted
+    tick = ticker.next()
+    assert ticker.reboots == 1 and not resent  # the old answer is not sent to the new boot
+    assert tick.answer_ms == 0 and tick.t == pytest.approx(5.0 + 1e-4)  # the loop time goes on
+    link.newest = _att(10, -1)
+    tick = ticker.next()
+    assert tick.answer_ms == 10 and tick.t == pytest.approx(5.0 + 1e-4 + 0.010) and tick.dt == pytest.approx(0.01)

@@ -6,8 +6,9 @@ What is checked: a signed exchange works both ways; with ``require_signing`` an 
 replayed signed frame is refused by the timestamp rule (older than the stream's last, or a new stream more than a
 minute old); a forged frame cannot poison the timestamp state (pymavlink's own check can be poisoned, see
 ``test_pymavlink_stock_check_can_be_poisoned``); our outgoing timestamps follow the wall clock; the key never shows
-in reprs, logs, exceptions or the flight-log config. The simulated vehicle does not sign yet, so this runs against
-a scripted peer; the end-to-end signed flight waits for the vehicle side.
+in reprs, logs, exceptions or the flight-log config. The check itself is ``interfaces.mavlink_signing``, shared with
+the simulated vehicle; the vehicle side and a signed flight end to end are ``tests/vehicle/test_vehicle_signing.py``
+and ``tests/e2e/test_signed_flight.py``.
 """
 
 from __future__ import annotations

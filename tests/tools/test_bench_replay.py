@@ -18,5 +18,8 @@ def test_bench_replay_smoke():
     s1 = result["speed_1"]
     assert s1["samples"] == s1["received"] == 121
     assert s1["publish_late_p99_ms"] < 20.0
+    lk = result["lockstep"]  # the whole 1.2 s take: one sync point per 250 Hz tick
+    assert lk["published"] == lk["received"] > 280 and lk["rejected"] == 0 and lk["sync_points"] > 290
     table = bench.format_table(result)
     assert "replay --speed max: lost / out of order | 0 of 288 / none" in table
+    assert "sync points/s" in table

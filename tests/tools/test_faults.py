@@ -155,6 +155,48 @@ def test_heavier_vehicle_gives_ns_a_steady_altitude_offset(tmp_path):
     assert s["steady_z_error_m"] < -0.05
 
 
+def test_vehicle_reboot_mid_flight_ends_in_a_crash_without_hanging(tmp_path):
+    # The autopilot reboots 1 s into the mission: silent for 1 s of sim time, motors off (it falls from 1 m), then a
+    # fresh boot with time_boot_ms from 0, disarmed. The loop's lockstep ticker follows the new clock, and the loop
+    # sees the vehicle on the ground, disarmed and out of offboard during MISSION: outcome crash, at once.
+    fault = F.Fault("reboot", {"sim": {"reboot_at_s": 7.0, "reboot_duration_s": 1.0}})
+    t0 = time.monotonic()
+    s = F.fly_faulted("ns", fault, mission=_short(3.0), out_dir=tmp_path, max_duration_s=30.0)
+    assert s["outcome"] == "crash", (s.get("end_reason"), s.get("transitions"))
+    assert "crash" in s["failsafes"]
+    ended = [float(tr.split()[0][2:]) for tr in s["transitions"] if "mission->done" in tr]
+    assert ended and abs(ended[0] - 7.0) < 0.02, s["transitions"]  # at the first tick of the new boot
+    assert time.monotonic() - t0 < 30.0
+
+
+def test_every_matrix_cell_and_monte_carlo_draw_is_a_valid_vehicle_config(tmp_path):
+    import random
+
+    from sim_bridge.config import load_config
+    from tools.demo import merge, to_toml, vehicle_settings
+
+    names = [f.name for f in F.fault_matrix()]
+    for new in ("mocap-occlusions", "mocap-frozen-0.5s", "mocap-jump-x0.2m", "mocap-swap-z0.2m-1s", "inertia+50%",
+                "inertia-50%", "weak-motor-front-80%", "vehicle-reboot", "mavlink-latency-5ms",
+                "mavlink-jitter-5ms", "mavlink-dup-10%", "mavlink-reorder-10%"):
+        assert new in names
+    assert len(set(names)) == len(names) and names[0] == "nominal"
+    draws = F.monte_carlo_faults(200, seed=1)
+    for fault in F.fault_matrix() + draws[:40]:
+        settings = merge(vehicle_settings("px4", udp_port=14540, local_port=0, zenoh_listen="tcp/127.0.0.1:7447",
+                                          lockstep=True), fault.vehicle)
+        path = tmp_path / "v.toml"
+        path.write_text(to_toml(settings))
+        load_config(path)  # raises naming the key if a cell is malformed
+    # the Monte Carlo is realistic: the lift error (true / reported hover thrust) within +-5 %, mostly within 2 %
+    lift = [d.vehicle["airframe"]["hover_thrust"] / F.REPORTED_HOVER - 1.0 for d in draws]
+    assert max(abs(v) for v in lift) <= 0.05 + 1e-9
+    assert 0.55 < sum(abs(v) <= 0.02 for v in lift) / len(lift) < 0.8
+    assert 0.3 < sum("occlusion_rate_hz" in d.vehicle["mocap"] for d in draws) / len(draws) < 0.7
+    assert F.monte_carlo_faults(3, seed=1) == draws[:3]
+    assert F.random_fault(random.Random(0), 7) == F.random_fault(random.Random(0), 7)
+
+
 def _short_takeoff(cfg):
     return replace(cfg, sequence=replace(cfg.sequence, takeoff_timeout_s=8.0, land_timeout_s=10.0))
 

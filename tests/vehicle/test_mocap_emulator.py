@@ -9,10 +9,17 @@ import time
 import numpy as np
 import pytest
 
-from interfaces.frames import IDENTITY, quat_conjugate, quat_from_euler, quat_multiply, rotation_vector_from_quat
+from interfaces.frames import (
+    IDENTITY,
+    euler_from_quat,
+    quat_conjugate,
+    quat_from_euler,
+    quat_multiply,
+    rotation_vector_from_quat,
+)
 from interfaces.pose_wire import SIZE, decode_pose
 from interfaces.zenoh_session import open_session, wait_for_subscribers
-from sim_bridge.mocap_emulator import Dropout, MocapEmulator, MocapSampler
+from sim_bridge.mocap_emulator import Dropout, MocapEmulator, MocapSampler, OcclusionBursts, PoseJump
 
 MS = 1_000_000
 POS = (1.0, -2.0, -3.0)
@@ -103,6 +110,81 @@ def test_dropouts_untracked_and_silent():
     assert len(pub) == 95 and sampler.untracked == 10 and sampler.silent == 5
 
 
+def _moving(sampler: MocapSampler, t_end_s: float) -> list:
+    """Step 1 ms at a time with a pose that moves along north (x = t [m]); returns the published samples."""
+    out = []
+    for t in range(0, round(t_end_s * 1e9), MS):
+        out += sampler.step(t, (t * 1e-9, 0.0, -1.0), Q, stamp_ns=t)
+    return out
+
+
+def test_frozen_pose_repeats_the_last_tracked_pose_with_fresh_stamps_and_seq():
+    sampler = MocapSampler(100.0, position_noise_m=0.01, dropouts=[(0.2, 0.1, "frozen")], seed=3)
+    pub = _moving(sampler, 0.5)
+    frozen = [s for s in pub if 200 * MS <= s.t_capture_ns < 300 * MS]
+    before = next(s for s in pub if s.t_capture_ns == 190 * MS)
+    assert len(frozen) == 10 and sampler.frozen == 10
+    assert all(s.tracked and s.position_ned == before.position_ned and s.q_frd_ned == before.q_frd_ned
+               for s in frozen)  # a stuck rigid body: the same (noisy) values, tracked
+    assert [s.t_capture_ns for s in frozen] == [t * MS for t in range(200, 300, 10)]  # fresh timestamps ...
+    assert [s.seq for s in pub] == list(range(len(pub)))  # ... and seq
+    after = next(s for s in pub if s.t_capture_ns == 300 * MS)
+    assert after.position_ned[0] == pytest.approx(0.3, abs=0.05)  # moving again
+    # a freeze from the very first capture holds that one
+    first = _moving(MocapSampler(100.0, dropouts=[(0.0, 0.05, "frozen")]), 0.06)
+    assert [s.position_ned[0] for s in first] == [0.0] * 5 + [pytest.approx(0.05)]
+
+
+def test_occlusion_bursts_are_short_seeded_and_independent_of_the_noise():
+    kw = {"occlusion_rate_hz": 2.0, "occlusion_mean_s": 0.04, "occlusion_max_s": 0.15}
+    a = MocapSampler(120.0, **kw, seed=5)
+    pub = [s for _, s in run(a, 30.0)]
+    lost = [s.tracked for s in pub].count(False)
+    assert lost == a.untracked == a.occluded and len(pub) == 3600
+    bursts = OcclusionBursts(2.0, 0.04, 0.15, seed=5).episodes(30.0)
+    assert 40 <= len(bursts) <= 80 and max(d for _, d in bursts) == pytest.approx(0.15)  # capped
+    assert lost / len(pub) == pytest.approx(sum(d for _, d in bursts) / 30.0, abs=0.01)  # ~2 x 0.04 s per second
+    # untracked runs are a few frames long, never more than 0.15 s
+    runs, n = [], 0
+    for s in pub:
+        n = n + 1 if not s.tracked else 0
+        if n:
+            runs.append(n)
+    assert max(runs) <= math.ceil(0.15 * 120) + 1
+    # the same seed with noise on: the same frames are lost (their own generator)
+    b = MocapSampler(120.0, position_noise_m=0.01, **kw, seed=5)
+    assert [s.tracked for _, s in run(b, 30.0)] == [s.tracked for s in pub]
+    c = MocapSampler(120.0, **kw, seed=6)
+    assert [s.tracked for _, s in run(c, 30.0)] != [s.tracked for s in pub]
+    silent = MocapSampler(120.0, **kw, occlusion_mode="silent", seed=5)
+    assert len(run(silent, 30.0)) == len(pub) - lost and silent.silent == lost
+    with pytest.raises(ValueError, match="occlusion_max_s"):
+        MocapSampler(occlusion_rate_hz=1.0, occlusion_mean_s=0.2, occlusion_max_s=0.1)
+
+
+def test_pose_jump_for_good_and_for_a_while():
+    psi = math.radians(90.0)  # the flight line points east
+    jumps = [PoseJump(0.1, None, dx_m=0.2, dz_m=-0.1), PoseJump(0.2, 0.05, dz_m=0.3, dpitch_rad=0.1, dyaw_rad=0.2)]
+    q0 = quat_from_euler(0.0, 0.05, psi)
+    sampler = MocapSampler(100.0, jumps=jumps, psi_line_rad=psi)
+    pub = [s for _, s in run(sampler, 0.4, pose=(POS, q0))]
+    by_t = {s.t_capture_ns // MS: s for s in pub}
+    assert by_t[90].position_ned == POS and by_t[90].q_frd_ned == q0
+    # from 0.1 s for good: 0.2 m along the line (east), 0.1 m lower (down +0.1)
+    for t in (100, 190, 250, 390):
+        n, e, d = by_t[t].position_ned
+        assert (n, e) == pytest.approx((POS[0], POS[1] + 0.2), abs=1e-12)
+    assert by_t[190].position_ned[2] == pytest.approx(POS[2] + 0.1)
+    # 0.2 - 0.25 s: a marker swap on top, 0.3 m up, pitched up 0.1 rad, yawed 0.2 rad
+    assert by_t[200].position_ned[2] == pytest.approx(POS[2] + 0.1 - 0.3)
+    roll, pitch, yaw = euler_from_quat(by_t[240].q_frd_ned)
+    assert (roll, pitch, yaw) == pytest.approx((0.0, 0.15, psi + 0.2), abs=1e-9)
+    assert by_t[250].position_ned[2] == pytest.approx(POS[2] + 0.1) and by_t[250].q_frd_ned == q0
+    assert sampler.jumped == len(pub) - 10
+    with pytest.raises(ValueError, match="duration_s"):
+        PoseJump(1.0, 0.0)
+
+
 def test_long_steps_capture_once_per_step():
     sampler = MocapSampler(120.0)
     pub = run(sampler, 1.0, step_ns=50 * MS)
@@ -121,6 +203,9 @@ def test_bad_arguments_name_the_parameter():
         ({"position_noise_m": math.nan}, "position_noise_m"),
         ({"dropouts": [(0, 1, "lost")]}, "mode"),
         ({"dropouts": [(0, 0, "silent")]}, "duration_s"),
+        ({"occlusion_rate_hz": -1.0}, "occlusion_rate_hz"),
+        ({"occlusion_rate_hz": 1.0, "occlusion_mode": "lost"}, "occlusion_mode"),
+        ({"jumps": [(1.0, None, math.inf)]}, "dx_m"),
     ]:
         with pytest.raises(ValueError, match=name):
             MocapSampler(**kwargs)

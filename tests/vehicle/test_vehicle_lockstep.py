@@ -187,3 +187,28 @@ def test_mocap_poses_agree_with_local_position_ned(zenoh_endpoint):
         v.stop()
         v.close()
         c.close()
+
+
+def test_no_wall_clock_heartbeat_once_a_client_has_answered():
+    # A slow client (here: one that pauses) must not get HEARTBEATs at wall-timed sim times: the loop acts on their
+    # armed / mode state, which made a lockstep flight behind a 5 ms relay non-deterministic (the fault campaign).
+    cfg, port = vehicle_config("px4", lockstep={"enabled": True, "timeout_s": 5.0})
+    c = Client(port)
+    v = start_vehicle(cfg)
+    try:
+        drv = LockstepDriver(c)
+        for _ in range(3):
+            drv.step(lambda t: None)
+        beats = []
+        deadline = time.monotonic() + 1.4  # no answer: the clock stands still for > 1 s of wall time
+        while time.monotonic() < deadline:
+            m = c.recv(0.05)
+            if m is not None and m.get_type() == "HEARTBEAT":
+                beats.append(m)
+        assert beats == []
+        drv.step(lambda t: None)  # still in lockstep, at the same sync point
+        assert drv.T_ms == 12
+    finally:
+        v.stop()
+        v.close()
+        c.close()

@@ -11,7 +11,10 @@ Steps (all in a temporary directory, through a real Zenoh session on loopback):
    (p50/p99/max) and, at the subscriber, receive time minus the re-stamped capture time (= the due time at
    speed 1), i.e. lateness including the transport;
 4. same-run baselines: the same timing window with ``spin_s=0`` (sleep only, no final spin) and with a 0.25 ms
-   spin (the default is 1 ms).
+   spin (the default is 1 ms);
+5. ``pvtol replay --lockstep`` on a ``--lockstep-seconds`` window (the CLI's path: replay and consumer in this
+   process, two Zenoh sessions on loopback, the HSC on the paper's mission at 250 Hz, output written): sync points
+   per second and the real-time factor.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ from pathlib import Path
 
 from tools.importers import ImportConfig, import_file
 from tools.replay import DEFAULT_SPIN_S, ReplayConfig, replay
+from tools.replay_lockstep import LockstepConfig, run_lockstep
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -66,6 +70,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timing-seconds", type=float, default=10.0,
                         help="window replayed at --speed 1 for the timing numbers (default 10 s = 2400 samples)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the sleep-only baseline run")
+    parser.add_argument("--lockstep-seconds", type=float, default=30.0,
+                        help="window replayed with --lockstep (default 30 s of the take)")
 
 
 def _free_endpoint() -> str:
@@ -165,6 +171,15 @@ def run(args: argparse.Namespace) -> dict:
                     "samples": st.published, "publish_late_p50_ms": t["p50"], "publish_late_p99_ms": t["p99"],
                     "publish_late_max_ms": t["max"], "receive_late_p99_ms": sub["lat_p99_ms"],
                 }
+        if args.lockstep_seconds > 0:
+            lk = run_lockstep(LockstepConfig(log_path, controller="hsc", out=Path(d) / "lockstep.mcap",
+                                             end_s=args.lockstep_seconds, listen=(_free_endpoint(),)))
+            r, c = lk.replay, lk.consumer
+            result["lockstep"] = {
+                "window_s": r.window_s, "ticks": lk.offline.ticks, "sync_points": r.sync_points,
+                "published": r.published, "received": c.received, "rejected": c.rejected, "wall_s": r.wall_s,
+                "sync_points_per_s": r.sync_rate_hz, "realtime_factor": r.realtime_factor,
+            }
     return result
 
 
@@ -194,4 +209,11 @@ def format_table(result: dict) -> str:
                 f"{b['publish_late_p99_ms']:.3f} / {b['publish_late_max_ms']:.3f} ms |"
             )
     lines.append(f"| (default spin before each due time: {DEFAULT_SPIN_S * 1e3:.2f} ms) | |")
+    lk = result.get("lockstep")
+    if lk:
+        lines.append(
+            f"| replay --lockstep ({lk['window_s']:.1f} s window, HSC at 250 Hz, output written): rate "
+            f"| {lk['sync_points_per_s']:.0f} sync points/s ({lk['realtime_factor']:.1f}x real time; "
+            f"{lk['sync_points']} sync points, {lk['published']} poses, {lk['published'] - lk['received']} lost, "
+            f"{lk['wall_s']:.2f} s) |")
     return "\n".join(lines)

@@ -6,7 +6,7 @@ import argparse
 import importlib
 import json
 
-TARGETS = ("controllers", "vehicle", "loop", "replay", "fuzz")
+TARGETS = ("controllers", "vehicle", "loop", "log", "replay", "fuzz")
 
 
 def add_parser(subparsers) -> None:

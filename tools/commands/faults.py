@@ -25,8 +25,10 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "faults",
         help="fly every law against a matrix of faults (lockstep) and print outcomes and metrics",
-        description="Fault campaign on the simulated vehicle: MAVLink loss through a lossy UDP relay, mocap latency, "
-        "rate and dropouts, hover-thrust and mass mismatch, eps. Progress on stderr; table (or --json) on stdout.",
+        description="Fault campaign on the simulated vehicle: MAVLink loss, latency, jitter, duplication and "
+        "reordering through a UDP relay; mocap latency, rate, dropouts, occlusion bursts, frozen pose and pose jumps; "
+        "hover-thrust, mass and inertia mismatch, eps, a weak motor; an autopilot reboot mid-flight. Progress on "
+        "stderr; table (or --json) on stdout.",
     )
     p.add_argument("--controller", default="all", help="all (default) or a comma list of lb,nlb,ns,hsc")
     p.add_argument("--faults", default=None, metavar="NAME,...",

@@ -175,6 +175,9 @@ def handler(args: argparse.Namespace) -> int:
             signal.signal(sig, h)
     if sys.stderr.isatty():
         sys.stderr.write("\n")
+    if result.counters.get("log_error"):
+        print(f"warning: the flight log stopped in flight ({result.counters['log_error']}); it holds everything "
+              f"up to its last flush; {result.counters.get('log_dropped', 0)} records were dropped", file=sys.stderr)
     from tools.demo import summarize
 
     summary = summarize(result, controller=cfg.controller, params=cfg.params, rate_hz=cfg.rate_hz,

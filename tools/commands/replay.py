@@ -1,7 +1,9 @@
 """``pvtol replay``: publish a mocap log on Zenoh with its original timing (or faster, or as fast as possible);
-with ``--offline``, run the estimator and a control law on the log instead, with no vehicle and no network.
+with ``--offline``, run the estimator and a control law on the log instead, with no vehicle and no network; with
+``--lockstep``, publish it on Zenoh to that same controller replay, one sync point per tick.
 
-Argument parsing only: the work is :func:`tools.replay.replay` and :func:`tools.offline_replay.replay_offline`.
+Argument parsing only: the work is :func:`tools.replay.replay`, :func:`tools.offline_replay.replay_offline` and
+:func:`tools.replay_lockstep.run_lockstep`.
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--start", type=_seconds, default=None, metavar="T", help="window start [s from the log start]")
     p.add_argument("--end", type=_seconds, default=None, metavar="T", help="window end [s from the log start]")
     p.add_argument("--body", action="append", default=None, metavar="OLD=NEW",
-                   help="rename a body (repeatable); with --offline: NAME, the mocap body to replay")
+                   help="rename a body (repeatable); with --offline / --lockstep: NAME, the mocap body to replay")
     p.add_argument("--wait-subscriber", type=_seconds, default=0.0, metavar="S",
                    help="wait up to S seconds for a subscriber before starting (default: start at once)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
@@ -67,13 +69,18 @@ def add_parser(subparsers) -> None:
         "Run the estimator and a law on the log's inputs, tick by tick, and write what the law would have commanded "
         "as a flight log (no vehicle, no Zenoh). A flight log replays its logged ticks, phases and references; a "
         "mocap-only log (pvtol record / import) flies --mission with the attitude from the mocap quaternion. "
-        "With --offline, --body NAME picks the mocap body.")
+        "With --offline or --lockstep, --body NAME picks the mocap body.")
     off.add_argument("--offline", action="store_true", help="offline controller replay instead of publishing")
+    off.add_argument("--lockstep", action="store_true",
+                     help="publish on Zenoh in lockstep with the offline controller replay as the consumer (same "
+                     "options as --offline, plus the Zenoh endpoints and --start/--end): the replay and the "
+                     "controller advance together, one sync point per tick, deterministically")
     off.add_argument("--controller", default=None, choices=LAW_NAMES,
                      help="law to run (default: the logged one; hsc for a mocap-only log)")
     off.add_argument("--params", default=None, help="preset of the law (default: the logged one, else sim)")
     off.add_argument("--out", type=Path, default=None, metavar="OUT.mcap",
-                     help="output flight log (default: <log stem>-offline-<law>.mcap beside the log)")
+                     help="output flight log (default: <log stem>-offline-<law>.mcap beside the log; "
+                     "-lockstep-<law>.mcap with --lockstep)")
     off.add_argument("--mission", default=None, metavar="SPEC",
                      help="mocap-only logs: reference to fly, 'paper' (default), a t,x,z .csv or a .toml mission")
     off.add_argument("--mission-start", type=_seconds, default=None, metavar="T",
@@ -86,6 +93,8 @@ def add_parser(subparsers) -> None:
 
 
 def handler(args: argparse.Namespace) -> int:
+    if args.lockstep:
+        return lockstep_handler(args)
     if args.offline:
         return offline_handler(args)
     offline_only = [name for name, v in (("--controller", args.controller), ("--params", args.params),
@@ -94,8 +103,15 @@ def handler(args: argparse.Namespace) -> int:
                                          ("--hover-thrust", args.hover_thrust)) if v is not None]
     if offline_only:
         verb = "needs" if len(offline_only) == 1 else "need"
-        raise ValueError(f"{', '.join(offline_only)} {verb} --offline (controller replay without a vehicle)")
+        raise ValueError(f"{', '.join(offline_only)} {verb} --offline or --lockstep (controller replay without "
+                         "a vehicle)")
     return publish_handler(args)
+
+
+def _body_name(args: argparse.Namespace, mode: str) -> str | None:
+    if args.body is not None and (len(args.body) != 1 or "=" in args.body[0]):
+        raise ValueError(f"with {mode}, --body takes one body name (the mocap body to replay), not OLD=NEW")
+    return args.body[0] if args.body else None
 
 
 def offline_handler(args: argparse.Namespace) -> int:
@@ -103,21 +119,48 @@ def offline_handler(args: argparse.Namespace) -> int:
 
     online = [name for name, used in (
         ("--speed", args.speed != 1.0), ("--loop", args.loop), ("--loops", args.loops is not None),
-        ("--start", args.start is not None), ("--end", args.end is not None),
         ("--wait-subscriber", bool(args.wait_subscriber)),
         ("--zenoh-connect/--zenoh-listen/--zenoh-config",
          bool(args.zenoh_connect or args.zenoh_listen or args.zenoh_config))) if used]
     if online:
         verb = "does" if len(online) == 1 else "do"
         raise ValueError(f"{', '.join(online)} {verb} not apply to --offline (nothing is published)")
-    if args.body is not None and (len(args.body) != 1 or "=" in args.body[0]):
-        raise ValueError("with --offline, --body takes one body name (the mocap body to replay), not OLD=NEW")
     result = replay_offline(
         args.log, args.controller, args.params, args.out,
         mission=args.mission, mission_start_s=args.mission_start or 0.0,
-        body=args.body[0] if args.body else None, rate_hz=args.rate, hover_thrust=args.hover_thrust,
-        keep_records=False)
+        body=_body_name(args, "--offline"), rate_hz=args.rate, hover_thrust=args.hover_thrust,
+        keep_records=False, start_s=args.start, end_s=args.end)
     for w in result.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(result.summary_line())
+    return 0
+
+
+def lockstep_handler(args: argparse.Namespace) -> int:
+    from tools.replay_lockstep import LockstepConfig, LockstepStopped, run_lockstep
+
+    if args.offline:
+        raise ValueError("--lockstep and --offline exclude each other (--lockstep runs the offline replay as the "
+                         "consumer of the published log)")
+    timed = [name for name, used in (
+        ("--speed", args.speed != 1.0), ("--loop", args.loop), ("--loops", args.loops is not None),
+        ("--wait-subscriber", bool(args.wait_subscriber))) if used]
+    if timed:
+        verb = "does" if len(timed) == 1 else "do"
+        raise ValueError(f"{', '.join(timed)} {verb} not apply with --lockstep (the consumer's ticks set the pace, "
+                         "one pass)")
+    listen, connect = zenoh_endpoints(args, DEFAULT_LISTEN)
+    cfg = LockstepConfig(
+        log=args.log, controller=args.controller, params=args.params, out=args.out, mission=args.mission,
+        mission_start_s=args.mission_start or 0.0, body=_body_name(args, "--lockstep"), rate_hz=args.rate,
+        hover_thrust=args.hover_thrust, start_s=args.start, end_s=args.end, listen=listen, connect=connect,
+        zenoh_config=args.zenoh_config)
+    try:
+        result = run_until_stopped(run_lockstep, cfg, quiet=args.quiet)
+    except LockstepStopped:
+        print("pvtol replay: stopped (no output written)", file=sys.stderr)
+        return 130
+    for w in result.offline.warnings:
         print(f"warning: {w}", file=sys.stderr)
     print(result.summary_line())
     return 0

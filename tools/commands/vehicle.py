@@ -39,6 +39,14 @@ def add_parser(subparsers) -> None:
     p.add_argument("--no-mocap", action="store_true", help="do not publish mocap (no Zenoh session)")
     p.add_argument("--physics-rate", type=float, metavar="HZ", help="physics steps per simulated second (default 1000)")
     p.add_argument("--lockstep", action="store_true", help="lockstep with the offboard loop (docs/contracts.md)")
+    p.add_argument(
+        "--signing-key-file", metavar="FILE",
+        help="MAVLink 2 signing key (32 raw bytes or 64 hex chars; a SETUP_SIGNING's key is saved there)",
+    )
+    p.add_argument(
+        "--require-signing", action="store_true",
+        help="with a key, drop unsigned, badly signed and replayed frames (counted)",
+    )
     p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (see the README)")
     p.add_argument("--log-level", choices=_LEVELS, default="info")
     p.add_argument("--json", action="store_true", help="print the run statistics as JSON on exit")
@@ -60,6 +68,10 @@ def build_config(args: argparse.Namespace):
         mav["udp_local_port"] = args.udp_local_port
     if args.tcp_port is not None:
         mav["tcp_port"] = args.tcp_port
+    if args.signing_key_file:
+        mav["signing_key_file"] = args.signing_key_file
+    if args.require_signing:
+        mav["require_signing"] = True
     if mav:
         over["mavlink"] = mav
     if args.zenoh_listen:
@@ -112,4 +124,10 @@ def handler(args: argparse.Namespace) -> int:
             if rtf
             else f"vehicle {stats['autopilot']}: stopped"
         )
+        signing = stats.get("mavlink", {}).get("signing")
+        if signing and (signing["enabled"] or signing["required"] or any(signing["rejected"].values())):
+            rejected = ", ".join(f"{k} {v}" for k, v in signing["rejected"].items())
+            print(f"signing {'on' if signing['enabled'] else 'off'}"
+                  f"{', required' if signing['required'] else ''}: {signing['signed_accepted']} signed frames "
+                  f"accepted; refused: {rejected}")
     return 0
