@@ -86,6 +86,7 @@ class FlightInputs:
     or mission is over and (takeoff) the vehicle is at the mission start. ``abort_requested``: SIGINT / keypress
     since the last tick. ``failsafes``: names of the triggered failsafes whose action is LAND.
     ``arm_rejected``, ``offboard_rejected``: the link gave up on the command (denied / no ACK after retries).
+    ``vehicle_rebooted``: the vehicle's ``time_boot_ms`` restarted during this run (sticky).
     """
 
     heartbeat_ok: bool = False
@@ -98,6 +99,7 @@ class FlightInputs:
     takeoff_done: bool = False
     mission_done: bool = False
     abort_requested: bool = False
+    vehicle_rebooted: bool = False
     failsafes: tuple[str, ...] = ()
     arm_rejected: bool = False
     offboard_rejected: bool = False
@@ -209,6 +211,9 @@ def transition(state: FlightState, inputs: FlightInputs, t: float, *, entered_t:
             return S.DISARM, f"offboard mode not entered after {config.offboard_timeout_s} s: disarming"
         return stay
 
+    if (state in _LAW_STATES or state is S.FAILSAFE_LAND) and i.vehicle_rebooted:
+        # Its arming, mode and our setpoint stream are gone with the old boot: never re-arm on our own.
+        return S.DONE, f"vehicle rebooted during {state.value}: stop commanding"
     if state in _LAW_STATES:
         if not i.armed and i.landed:
             # The autopilot disarmed itself on the ground (e.g. a takeoff that never lifted off): nobody took over.

@@ -31,6 +31,7 @@ from offboard.failsafe import (
 from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine
 from offboard.missions import Mission, land_profile, takeoff_profile
 from offboard.setpoint import AttitudeSetpoint
+from offboard.ticker import REBOOT_BACKSTEP_MS
 
 MAV_LANDED_STATE_ON_GROUND = 1
 AIRBORNE_M = 0.3
@@ -144,6 +145,7 @@ class OffboardLoop:
         self._outcome_failsafe = False
         self._pilot_override = False
         self._vehicle_lost = False
+        self._vehicle_reboots = 0
         self._aborted_reason: str | None = None
         self._last_status = -1.0
         self._prev_failsafe_names: tuple[str, ...] = ()
@@ -197,7 +199,8 @@ class OffboardLoop:
         c = {"mocap_rejects": dict(self.mocap.rejects), "thrust_clamps": self.stats.thrust_clamps,
              "nonfinite_commands": self.stats.nonfinite_commands, "law_errors": self.stats.law_errors,
              "send_errors": self.stats.send_errors}
-        for name in ("timeouts", "pose_waits_failed", "resends"):
+        c["vehicle_reboots"] = self._vehicle_reboots
+        for name in ("timeouts", "pose_waits_failed", "resends", "reboots"):
             if hasattr(self.ticker, name):
                 c[f"lockstep_{name}"] = getattr(self.ticker, name)
         if self.log is not None:
@@ -311,6 +314,11 @@ class OffboardLoop:
                 self._t_heartbeat = t - age
         att = snap.attitude
         if att is not None and att.time_boot_ms != self._last_att_ms:
+            if self._last_att_ms is not None and att.time_boot_ms + REBOOT_BACKSTEP_MS < self._last_att_ms:
+                # The vehicle's clock restarted: it rebooted, and whatever it was doing (armed, offboard) is gone.
+                self._vehicle_reboots += 1
+                self._event(t, {"type": "vehicle_reboot", "detail": f"vehicle time_boot_ms went back from "
+                                                                    f"{self._last_att_ms} to {att.time_boot_ms}"})
             self._last_att_ms = att.time_boot_ms
             age = 0.0 if self.lockstep else (snap.attitude_age_s or 0.0)
             self._t_att = t - age
@@ -404,6 +412,7 @@ class OffboardLoop:
             armed=snap.armed, in_offboard=snap.in_offboard,
             landed=snap.landed_state == MAV_LANDED_STATE_ON_GROUND,
             takeoff_done=takeoff_done, mission_done=mission_done, abort_requested=abort,
+            vehicle_rebooted=self._vehicle_reboots > 0,
             failsafes=land_failsafe_names(failsafes),
             arm_rejected=self._job_failed("arm"), offboard_rejected=self._job_failed("offboard"))
 

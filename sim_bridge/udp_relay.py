@@ -50,10 +50,20 @@ class RelayCounters:
     dropped: Counter = field(default_factory=Counter)
     duplicated: Counter = field(default_factory=Counter)
     reordered: Counter = field(default_factory=Counter)
+    blocked: Counter = field(default_factory=Counter)
 
     def as_dict(self) -> dict:
         return {name: {d: getattr(self, name)[d] for d in DIRECTIONS}
-                for name in ("received", "forwarded", "dropped", "duplicated", "reordered")}
+                for name in ("received", "forwarded", "dropped", "duplicated", "reordered", "blocked")}
+
+
+def frame_msg_id(data: bytes) -> int | None:
+    """The message id of the MAVLink frame a datagram starts with (``None`` if it is not one)."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | data[8] << 8 | data[9] << 16
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return None
 
 
 def _check_p(name: str, value: float) -> float:
@@ -105,6 +115,7 @@ class LossyRelay:
         self._held: dict[str, tuple[float, bytes] | None] = {d: None for d in DIRECTIONS}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._blocked: dict[str, frozenset[int]] = {d: frozenset() for d in DIRECTIONS}
 
     @property
     def listen_port(self) -> int:
@@ -130,6 +141,14 @@ class LossyRelay:
         self._vsock.close()
         self._osock.close()
 
+    def block(self, direction: str, msg_ids) -> None:
+        """From now on drop every frame of these message ids in ``direction`` (counted in ``blocked``); an empty set
+        lifts the block. A link that loses one stream only (e.g. a router filtering HEARTBEAT) is a real failure
+        that random loss does not produce."""
+        if direction not in DIRECTIONS:
+            raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
+        self._blocked[direction] = frozenset(int(m) for m in msg_ids)
+
     # ------------------------------------------------------------------------------------------------ decisions
     def _rng(self, direction: str, data: bytes) -> random.Random:
         key = _content_key(data)
@@ -141,6 +160,9 @@ class LossyRelay:
     def _accept(self, direction: str, data: bytes, now: float) -> None:
         c = self.counters
         c.received[direction] += 1
+        if self._blocked[direction] and frame_msg_id(data) in self._blocked[direction]:
+            c.blocked[direction] += 1
+            return
         rng = self._rng(direction, data)
         # Always draw all four numbers so each decision is independent of the others' configuration.
         r_loss, r_dup, r_reo, r_jit = rng.random(), rng.random(), rng.random(), rng.random()

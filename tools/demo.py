@@ -203,6 +203,7 @@ def summarize(result: FlightResult, *, controller: str, params: str, rate_hz: fl
         "wall_s": wall_s,
         "log": result.log_path,
         "final_state": result.final_state,
+        "counters": result.counters,
     }
 
 

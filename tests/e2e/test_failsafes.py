@@ -134,6 +134,64 @@ def test_untracked_mocap_triggers_land_on_ardupilot(fly):
     assert any("LAND" in (m or "") for m in modes), set(modes)
 
 
+# ------------------------------------------------------------------------------------------------ vehicle
+def test_vehicle_reboot_in_real_time_is_attitude_stale_then_stop(fly):
+    # Real time, so the loop lives through the vehicle's 2.5 s of silence: ATTITUDE is stale after 0.2 s (LAND; the
+    # LAND command goes unanswered), then the fresh boot (time_boot_ms from 0, disarmed): the loop notices the
+    # reboot, stops commanding and never re-arms.
+    result, summary = fly("ns", mission=SHORT, lockstep=False, max_duration_s=60.0,
+                          vehicle={"sim": {"reboot_at_s": 9.0, "reboot_duration_s": 2.5}})
+    assert [f["kind"] for f in result.failsafes][:1] == ["attitude_stale"], summary
+    reboot = [e for e in result.events if e["type"] == "vehicle_reboot"]
+    assert len(reboot) == 1 and result.counters["vehicle_reboots"] == 1
+    stale_t = result.failsafes[0]["t"]
+    assert 2.0 < reboot[0]["t"] - stale_t < 3.5  # the 2.5 s of silence, give or take the machine
+    assert result.final_state == "done"
+    assert any("vehicle rebooted" in (e.get("reason") or "") for e in result.events if e["type"] == "state")
+    log = read_flight_log(result.log_path)
+    assert all(t["command"] is None for t in log.ticks if t["t"] >= reboot[0]["t"])  # no law after the reboot
+    assert log.ticks[-1]["t"] - reboot[0]["t"] < 0.1  # the run ends there: nothing is re-armed
+
+
+def test_heartbeat_lost_lands(tmp_path):
+    """Real time; a relay between the vehicle and the loop starts dropping the vehicle's HEARTBEATs mid-mission (the
+    rest of the telemetry keeps flowing): heartbeat_lost after 1.5 s, and the autopilot is asked to LAND."""
+    from offboard.fly import run as fly_run
+    from sim_bridge.udp_relay import LossyRelay
+    from tools.demo import _wait_listening, fly_config
+
+    off_port, local_port = free_udp_port(), free_udp_port()
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    cfg = fly_config("hsc", params="sim", udp_port=off_port, zenoh_endpoint=endpoint, lockstep=False,
+                     autopilot="px4")
+    blocked: dict = {}
+    with LossyRelay(0, ("127.0.0.1", off_port)) as relay:
+        settings = vehicle_settings("px4", udp_port=relay.listen_port, local_port=local_port, zenoh_listen=endpoint,
+                                    lockstep=False, body=cfg.body)
+        with vehicle_process(to_toml(settings), tmp_path) as proc:
+            _wait_listening(proc, tmp_path / "vehicle.log")
+
+            def on_status(s: dict) -> None:
+                if s["state"] == "mission" and s["t"] > blocked.setdefault("t_mission", s["t"]) + 2.0 \
+                        and "t" not in blocked:
+                    relay.block("down", [M.MAVLINK_MSG_ID_HEARTBEAT])
+                    blocked["t"] = s["t"]
+
+            result = fly_run(cfg, mission=SHORT, log_path=tmp_path / "hb.mcap", on_status=on_status,
+                             max_duration_s=60.0)
+        counts = relay.counters.as_dict()
+    assert "t" in blocked and counts["blocked"]["down"] >= 1
+    assert result.outcome == "failsafe"
+    first = result.failsafes[0]
+    assert first["kind"] == "heartbeat_lost", result.failsafes
+    assert 1.3 < first["t"] - blocked["t"] < 2.8  # heartbeat_timeout_s 1.5 s after the last one got through
+    # The mode is in the HEARTBEAT, which is blocked: the landing shows in the telemetry that still flows.
+    log = read_flight_log(result.log_path)
+    t_land = next(e["t"] for e in result.events if e["type"] == "state" and e["to"] == "failsafe_land")
+    assert max(t["estimate"]["z"] for t in log.ticks if t["estimate"] and t["t"] <= t_land) > 0.8  # flying at 1 m
+    assert log.ticks[-1]["estimate"]["z"] < 0.05 and log.ticks[-1]["inputs"]["landed_state"] == 1  # on the ground
+
+
 # ------------------------------------------------------------------------------------------------ geofence, thrust
 def test_geofence_breach_lands(fly):
     base = OffboardConfig()
@@ -144,6 +202,19 @@ def test_geofence_breach_lands(fly):
     breach = next(f for f in result.failsafes if f["kind"] == "geofence")
     assert "x_max_m" in breach["detail"]
     assert any("LAND" in (m or "") for m in modes_after(result, "state", "failsafe_land"))
+
+
+def test_tilt_beyond_the_limit_lands(fly):
+    # NLB through the autopilot's attitude loop (type_mask 7) overshoots: it pitched to 37 deg and crashed with the
+    # default 60 deg limit (README, offboard section). A limit just above the 35 deg setpoint envelope catches it.
+    base = OffboardConfig()
+    base = replace(base, attitude=replace(base.attitude, torque_setpoint="attitude"),
+                   failsafe=replace(base.failsafe, tilt_limit_deg=36.0))
+    result, summary = fly("nlb", mission=SHORT, base=base)
+    assert result.outcome == "failsafe", summary
+    assert [f["kind"] for f in result.failsafes][0] == "tilt"
+    assert "36.0 deg" in result.failsafes[0]["detail"]
+    assert any("LAND" in (m or "") for m in modes_after(result, "failsafe", "tilt"))
 
 
 def test_thrust_saturated_too_long_lands(fly):

@@ -166,6 +166,8 @@ def test_vehicle_reboot_mid_flight_ends_in_a_crash_without_hanging(tmp_path):
     assert "crash" in s["failsafes"]
     ended = [float(tr.split()[0][2:]) for tr in s["transitions"] if "mission->done" in tr]
     assert ended and abs(ended[0] - 7.0) < 0.02, s["transitions"]  # at the first tick of the new boot
+    assert any("vehicle rebooted during mission" in tr for tr in s["transitions"]), s["transitions"]
+    assert s["counters"]["vehicle_reboots"] == 1 and s["counters"]["lockstep_reboots"] == 1
     assert time.monotonic() - t0 < 30.0
 
 
