@@ -220,8 +220,9 @@ class LogConfig:
 class OffboardConfig:
     """One offboard run. Top level: ``rate_hz`` (loop rate, 250), ``dt_min_s`` / ``dt_max_s`` (the measured
     ``dt`` is clamped to them), ``controller`` (``controllers.registry`` name) and ``params`` (its preset),
-    ``lockstep`` (drive the loop by the vehicle's sim clock), ``body`` (mocap body name), ``psi_line_deg`` (flight
-    line heading, 0 = north)."""
+    ``lockstep`` (drive the loop by the vehicle's sim clock), ``lockstep_resend_s`` (lockstep: re-send the last
+    answer after this much wall time with the vehicle's clock standing still, i.e. the answer was probably lost),
+    ``body`` (mocap body name), ``psi_line_deg`` (flight line heading, 0 = north)."""
 
     rate_hz: float = 250.0
     dt_min_s: float = 0.0001
@@ -229,6 +230,7 @@ class OffboardConfig:
     controller: str = "hsc"
     params: str = "sim"
     lockstep: bool = False
+    lockstep_resend_s: float = 0.15
     body: str = "pvtol"
     psi_line_deg: float = 0.0
     mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
@@ -259,6 +261,7 @@ class OffboardConfig:
             raise ValueError(f"params must be a preset of {self.controller!r} {law.presets}, got {self.params!r}")
         if not isinstance(self.lockstep, bool):
             raise ValueError(f"lockstep must be a bool, got {self.lockstep!r}")
+        _number("lockstep_resend_s", self.lockstep_resend_s, lo=0.005, hi=5.0)
         try:
             pose_key(self.body)
         except ValueError as exc:

@@ -55,7 +55,7 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
             target_component=m.target_component, flavour=m.flavour, signing_key=key,
             require_signing=m.require_signing))
         if cfg.lockstep:
-            ticker = LockstepTicker(link, mocap, cfg.dt_min_s, cfg.dt_max_s)
+            ticker = LockstepTicker(link, mocap, cfg.dt_min_s, cfg.dt_max_s, resend_s=cfg.lockstep_resend_s)
         else:
             ticker = RealtimeTicker(cfg.rate_hz, cfg.dt_min_s, cfg.dt_max_s)
         loop = OffboardLoop(cfg, link=link, mocap=mocap, ticker=ticker, mission=mission, log=log,

@@ -73,11 +73,44 @@ def _check_p(name: str, value: float) -> float:
     return value
 
 
+def _frames(data: bytes):
+    """``(start, msg_id, payload)`` of each MAVLink frame in a datagram (a lockstep sync packs several); stops at
+    anything that is not a whole frame."""
+    i, n = 0, len(data)
+    while i < n:
+        if data[i] == 0xFD and i + 10 <= n:
+            length = data[i + 1]
+            end = i + 10 + length + 2 + (13 if data[i + 2] & 0x01 else 0)
+            msg_id = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+            payload = data[i + 10:i + 10 + length]
+        elif data[i] == 0xFE and i + 6 <= n:
+            length = data[i + 1]
+            end = i + 6 + length + 2
+            msg_id = data[i + 5]
+            payload = data[i + 6:i + 6 + length]
+        else:
+            return
+        if end > n:
+            return
+        yield i, msg_id, payload
+        i = end
+
+
 def _content_key(data: bytes) -> bytes:
-    # MAVLink 2 (magic 0xFD): byte 4 is the per-sender sequence number, which differs between re-sends.
-    if len(data) > 4 and data[0] == 0xFD:
-        return data[:4] + b"\x00" + data[5:]
-    return data
+    # MAVLink 2 (magic 0xFD): byte 4 of every frame is the per-sender sequence number, which differs between
+    # re-sends; MAVLink 1 (0xFE) has it at byte 2.
+    out = bytearray(data)
+    for start, _, _ in _frames(data):
+        out[start + (4 if data[start] == 0xFD else 2)] = 0
+    return bytes(out)
+
+
+def sync_time_ms(data: bytes) -> int | None:
+    """``time_boot_ms`` of the ATTITUDE (the lockstep sync message) in a datagram, if it holds one."""
+    for _, msg_id, payload in _frames(data):
+        if msg_id == 30:  # ATTITUDE: time_boot_ms (uint32) first; MAVLink 2 may have truncated trailing zeros
+            return int.from_bytes(payload[:4].ljust(4, b"\x00"), "little")
+    return None
 
 
 class LossyRelay:
@@ -110,6 +143,8 @@ class LossyRelay:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._vehicle_addr: tuple[str, int] | None = None
         self._seen: dict[str, Counter] = {d: Counter() for d in DIRECTIONS}
+        self._sync_ms = -1
+        """time_boot_ms of the newest lockstep sync seen downlink (-1: none yet, or not a lockstep vehicle)."""
         self._queue: list = []  # heap of (release_time, order, direction, data)
         self._order = itertools.count()
         self._held: dict[str, tuple[float, bytes] | None] = {d: None for d in DIRECTIONS}
@@ -151,11 +186,16 @@ class LossyRelay:
 
     # ------------------------------------------------------------------------------------------------ decisions
     def _rng(self, direction: str, data: bytes) -> random.Random:
+        if direction == "down" and (t_ms := sync_time_ms(data)) is not None and t_ms != self._sync_ms:
+            # a new sync point: occurrences are counted per sync window (see the module docstring)
+            self._sync_ms = t_ms
+            for seen in self._seen.values():
+                seen.clear()
         key = _content_key(data)
         digest = hashlib.blake2b(key, digest_size=16).hexdigest()
         n = self._seen[direction][digest]
         self._seen[direction][digest] = n + 1
-        return random.Random(f"{self.seed}:{direction}:{digest}:{n}")
+        return random.Random(f"{self.seed}:{direction}:{self._sync_ms}:{digest}:{n}")
 
     def _accept(self, direction: str, data: bytes, now: float) -> None:
         c = self.counters

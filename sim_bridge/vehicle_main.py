@@ -16,9 +16,8 @@ STATUSTEXTs of events since the last sync point), then ``NAMED_VALUE_INT(time_bo
 published seq or -1)`` (the name arrives as "lk_pose_se": the field is char[10]), then ``ATTITUDE(time_boot_ms=T_ms)``,
 in this order and in one datagram. The vehicle then handles incoming messages (commands are acknowledged at once) and
 advances physics to the next sync point only after a SET_ATTITUDE_TARGET with ``time_boot_ms >= T_ms``; while it
-waits it re-sends the pending NAMED_VALUE_INT + ATTITUDE every ``lockstep.resend_s`` of wall time (and, until a client
-first answers, a HEARTBEAT every wall-clock second, so a client that waits for a heartbeat before answering can
-start). After
+waits it re-sends the pending NAMED_VALUE_INT + ATTITUDE every ``lockstep.resend_s`` of wall time (until a client
+first answers, with a HEARTBEAT in front, so a client that waits for a heartbeat before answering can start). After
 ``lockstep.timeout_s`` of silence from a client that had answered it runs in real time (sync messages continue) until
 answers resume. All vehicle clocks (``time_boot_ms``, TIMESYNC, mocap ``t_capture_ns``/``t_publish_ns``) are then
 the simulated clock.
@@ -543,16 +542,17 @@ class SimVehicle:
                 return
             if sync.resend_due(now):
                 ep.begin_batch()
+                if not sync.had_answer:
+                    # Until a client first answers, the re-sent sync carries a HEARTBEAT (a client that waits for
+                    # one before answering can start). In the sync's datagram, not on a wall clock of its own: a
+                    # wall-clock heartbeat would reach the client at a wall-timed sim time with the armed / mode
+                    # state it acts on, and the flight would no longer be deterministic (found by the fault
+                    # campaign); after the first answer the heartbeat stream is the scheduled one, in sim time.
+                    ep.send(self._msg_heartbeat())
                 ep.send(self._msg_lk_seq(t_ms))
                 ep.send(self._msg_attitude())
                 ep.flush()
-            if not sync.had_answer and now - self._last_hb_wall >= 1.0:
-                # only before the first answer (a client that waits for a heartbeat can start): afterwards a
-                # wall-clock heartbeat would reach the client at a wall-timed sim time with the armed / mode state it
-                # acts on, and a slow client's flight would no longer be deterministic (found by the fault campaign)
-                self._last_hb_wall = now
-                ep.send(self._msg_heartbeat())
-            timeout = min(sync.next_wall_deadline(now), self._last_hb_wall + 1.0, now + 0.05) - now
+            timeout = min(sync.next_wall_deadline(now), now + 0.05) - now
 
     # -- outgoing ---------------------------------------------------------------------------------------------------
     def _send_stream(self, mid: int) -> None:

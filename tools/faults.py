@@ -40,18 +40,18 @@ import numpy as np
 
 LAWS = ("lb", "nlb", "ns", "hsc")
 REPORTED_HOVER = 0.5
-# Lockstep settings of a flight behind a *lossy* relay (the other relay faults keep the defaults). A lost sync
-# (ATTITUDE / NAMED_VALUE_INT, downlink) is re-sent by the vehicle after FAULT_RESEND_S of wall time instead of 0.1 s.
-# A lost *answer* (SET_ATTITUDE_TARGET, uplink) is re-sent by the offboard LockstepTicker (offboard/ticker.py,
-# ``resend_s`` = 0.15 s of wall time while the vehicle's clock stands still; a duplicate is harmless), but that
-# re-send comes *after* FAULT_TIMEOUT_S: a lost answer still drops the vehicle to real time after 0.1 s of wall
-# time; it holds the previous setpoint through one sync interval of real-time physics, and the loop's answer to the
-# next sync brings it back to lockstep (wall-clock timed, so not deterministic). A timeout above 0.15 s would keep a
-# once-lost answer in lockstep (deterministic) at 0.15 s of wall time each. The 0.1 s dates from before the ticker
-# re-sent, against the 1 s default (a 1 % loss quick flight took 96 s instead of 14 s); 0.03 s was tried: under two
-# parallel flights the vehicle then dropped to real time so often that the loop's 0.2 s staleness failsafes fired.
-FAULT_RESEND_S = 0.01
-FAULT_TIMEOUT_S = 0.1
+# Lockstep settings of a flight behind a *lossy* relay (the other relay faults keep the defaults), chosen so a lost
+# message costs a little wall time and never the determinism. A lost sync (ATTITUDE / NAMED_VALUE_INT, downlink) is
+# re-sent by the vehicle after FAULT_RESEND_S of wall time (default 0.1 s); a lost answer (SET_ATTITUDE_TARGET,
+# uplink) is re-sent by the offboard LockstepTicker after FAULT_ANSWER_RESEND_S while the vehicle's clock stands
+# still (default 0.15 s; a duplicate is harmless). Both come well before the vehicle gives up on the client after
+# FAULT_TIMEOUT_S and drops to real time (wall-clock timed, so not deterministic): at 30 % loss both ways that takes
+# ~6 consecutive losses of one exchange. Before the answer re-send existed, the vehicle timeout was the only recovery
+# (a 1 % loss quick flight took 96 s instead of 14 s with the 1 s default); with a 0.1 s timeout behind the 0.15 s
+# re-send, every lost answer dropped the vehicle to real time (a paper-mission flight at 10 % loss ran > 4 min).
+FAULT_RESEND_S = 0.005
+FAULT_ANSWER_RESEND_S = 0.005
+FAULT_TIMEOUT_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -227,6 +227,7 @@ def fly_faulted(controller: str, fault: Fault, *, quick: bool = False, out_dir: 
             if fault.relay.get("loss_up", 0.0) > 0 or fault.relay.get("loss_down", 0.0) > 0:
                 overrides = merge(overrides, {"lockstep": {"resend_s": FAULT_RESEND_S,
                                                               "timeout_s": FAULT_TIMEOUT_S}})
+                cfg = replace(cfg, lockstep_resend_s=FAULT_ANSWER_RESEND_S)
         tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pvtol-faults-")))
         settings = merge(vehicle_settings(autopilot, udp_port=vehicle_port, local_port=local_port,
                                           zenoh_listen=endpoint, lockstep=True, body=cfg.body), overrides)
