@@ -17,6 +17,7 @@ from offboard.attitude_interface import TorqueToAttitude
 from offboard.config import OffboardConfig
 from offboard.estimator import PlanarEstimate
 from offboard.failsafe import fallback_descent_setpoint
+from offboard.hover_thrust import HoverThrustEstimator
 from offboard.longitudinal import compose_attitude, roll_compensated_force
 from offboard.setpoint import AttitudeSetpoint
 from offboard.thrust import ThrustMap
@@ -53,6 +54,12 @@ class CommandPipeline:
         self.torque_to_attitude = TorqueToAttitude(self.params.J, cfg.attitude.tilt_max, cfg.attitude.pitch_rate_max)
         t = cfg.thrust
         self.thrust_map = ThrustMap(self.params.m, self.params.g, self.hover_thrust, t.thrust_min, t.thrust_max)
+        self.hover_estimator: HoverThrustEstimator | None = None
+        if t.estimate_hover:
+            span = t.thrust_max - t.thrust_min
+            bounds = (max(0.1, t.thrust_min + 0.05 * span), min(0.9, t.thrust_max - 0.05 * span))
+            self.hover_estimator = HoverThrustEstimator(self.hover_thrust, self.params.g,
+                                                        tau_s=t.hover_estimate_tau_s, bounds=bounds)
 
     def engage(self, est: PlanarEstimate) -> None:
         """Seed the torque -> attitude integrator from the measured attitude (entering TAKEOFF)."""
@@ -70,7 +77,8 @@ class CommandPipeline:
             cmd = Command(math.nan, math.nan)
         if not cmd.is_finite():
             # Never send NaN: level and a descending thrust until the failsafe takes over next tick.
-            sp = fallback_descent_setpoint(self.hover_thrust, cfg.psi_line, cfg.failsafe.fallback_thrust_ratio)
+            sp = fallback_descent_setpoint(self.thrust_map.hover_thrust, cfg.psi_line,
+                                           cfg.failsafe.fallback_thrust_ratio)
             return PipelineOutput(cmd, sp, False, None, error)
         pitch = self.torque_to_attitude.step(cmd, dt)
         yaw_offset = 0.0
@@ -81,6 +89,9 @@ class CommandPipeline:
                                cfg.attitude.tilt_max, yaw_offset)
         u1 = roll_compensated_force(cmd.u1, att.roll) if cfg.thrust.roll_compensation else cmd.u1
         thr = self.thrust_map(u1)
+        if self.hover_estimator is not None:  # learns from what this tick sends; used from the next tick on
+            self.thrust_map.hover_thrust = self.hover_estimator.update(
+                dt, est.state.z, est.state.zdot, thr.thrust, est.state.theta, est.roll, thr.clamped)
         if cmd.theta_d is None and cfg.attitude.torque_setpoint == "rates":
             lead = cmd.u2 / self.params.J * cfg.attitude.rate_lead_s
             sp = self._rates_setpoint(est, att, pitch.thetadot_ref + lead, thr.thrust)

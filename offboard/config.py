@@ -174,12 +174,16 @@ class AttitudeConfig:
 class ThrustConfig:
     """``offboard.thrust``: ``hover_thrust`` in (0, 1) overrides the vehicle's MPC_THR_HOVER / MOT_THST_HOVER
     (absent = read it from the vehicle); ``thrust_min`` / ``thrust_max`` clamp; ``roll_compensation``: send
-    ``u1 / cos(roll)`` so the lateral regulator's roll does not cost longitudinal force."""
+    ``u1 / cos(roll)`` so the lateral regulator's roll does not cost longitudinal force; ``estimate_hover``: learn
+    the hover thrust in flight (``offboard.hover_thrust``, time constant ``hover_estimate_tau_s``), starting from
+    the vehicle's or the configured value (off by default: the laws as published)."""
 
     hover_thrust: float | None = None
     thrust_min: float = 0.0
     thrust_max: float = 1.0
     roll_compensation: bool = True
+    estimate_hover: bool = False
+    hover_estimate_tau_s: float = 2.0
 
     def __post_init__(self) -> None:
         if self.hover_thrust is not None:
@@ -194,6 +198,9 @@ class ThrustConfig:
             raise ValueError(f"hover_thrust must lie between thrust_min and thrust_max, got {self.hover_thrust}")
         if not isinstance(self.roll_compensation, bool):
             raise ValueError(f"roll_compensation must be a bool, got {self.roll_compensation!r}")
+        if not isinstance(self.estimate_hover, bool):
+            raise ValueError(f"estimate_hover must be a bool, got {self.estimate_hover!r}")
+        _number("hover_estimate_tau_s", self.hover_estimate_tau_s, lo=0.1, hi=100)
 
 
 @dataclass(frozen=True, slots=True)

@@ -586,6 +586,8 @@ class OffboardLoop:
             "command": None if cmd is None else _cmd_dict(cmd),
             "setpoint": None if sp is None else sp.as_dict(),
             "thrust_clamped": thrust_clamped,
+            **({"hover_thrust": self.pipeline.thrust_map.hover_thrust}
+               if self.pipeline is not None and self.pipeline.hover_estimator is not None else {}),
             "inputs": {
                 "pose_seq": None if pose is None else pose.seq,
                 "pose_t_capture_ns": None if pose is None else pose.t_capture_ns,

@@ -313,9 +313,9 @@ def log_facts(log_path: str | Path, window_s: float = 3.0) -> dict:
 
 
 def _job(args: tuple) -> dict:
-    controller, fault, quick, out_dir = args
+    controller, fault, quick, out_dir, base = args
     try:
-        return fly_faulted(controller, fault, quick=quick, out_dir=out_dir)
+        return fly_faulted(controller, fault, quick=quick, out_dir=out_dir, base=base)
     except Exception as exc:  # noqa: BLE001 - a broken flight is a campaign result, not a campaign crash
         return {"controller": controller, "fault": fault.name, "outcome": "error", "error": repr(exc),
                 "failsafes": [], "metrics": None, "wall_s": 0.0}
@@ -323,9 +323,10 @@ def _job(args: tuple) -> dict:
 
 def run_campaign(laws: Sequence[str], faults: Sequence[Fault], *, quick: bool = False,
                  out_dir: str | Path = "out/faults", workers: int = 2,
-                 progress: Callable[[int, int, dict], None] | None = None) -> list[dict]:
-    """Fly every law x fault, ``workers`` at a time; results in matrix order (law-major)."""
-    jobs = [(law, fault, quick, str(out_dir)) for law in laws for fault in faults]
+                 progress: Callable[[int, int, dict], None] | None = None, base=None) -> list[dict]:
+    """Fly every law x fault, ``workers`` at a time; results in matrix order (law-major). ``base``: the
+    ``OffboardConfig`` every flight starts from (default the defaults)."""
+    jobs = [(law, fault, quick, str(out_dir), base) for law in laws for fault in faults]
     results: list[dict | None] = [None] * len(jobs)
     if workers <= 1:
         for i, job in enumerate(jobs):

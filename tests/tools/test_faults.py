@@ -155,6 +155,22 @@ def test_heavier_vehicle_gives_ns_a_steady_altitude_offset(tmp_path):
     assert s["steady_z_error_m"] < -0.05
 
 
+def test_hover_estimate_removes_the_heavier_vehicles_offset(tmp_path):
+    # The same flight with [thrust] estimate_hover: the thrust map learns the true hover thrust in the air and the
+    # mission starts and completes (the campaign's answer to the lift-error cells).
+    from offboard.config import OffboardConfig
+
+    base = _short_takeoff(OffboardConfig())
+    base = replace(base, thrust=replace(base.thrust, estimate_hover=True))
+    s = F.fly_faulted("ns", F.FAULTS["mass+20%"], mission=_short(2.0), out_dir=tmp_path, base=base)
+    assert s["outcome"] == "completed", s.get("end_reason")
+    assert abs(s["steady_z_error_m"]) < 0.05  # it passed the 5 cm takeoff gate; without the estimate: 0.49 m
+    from offboard.flight_log import read_flight_log
+
+    hover = [t["hover_thrust"] for t in read_flight_log(s["log"]).ticks if "hover_thrust" in t]
+    assert hover[0] == pytest.approx(0.5, abs=0.01) and hover[-1] == pytest.approx(0.6, abs=0.02)
+
+
 def test_vehicle_reboot_mid_flight_ends_in_a_crash_without_hanging(tmp_path):
     # The autopilot reboots 1 s into the mission: silent for 1 s of sim time, motors off (it falls from 1 m), then a
     # fresh boot with time_boot_ms from 0, disarmed. The loop's lockstep ticker follows the new clock, and the loop

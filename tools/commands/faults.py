@@ -42,6 +42,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="Monte Carlo / relay seed (default 0)")
     p.add_argument("--workers", type=_positive_int, default=2, help="flights at a time (default 2)")
     p.add_argument("--out", default="out/faults", help="directory for the flight logs (default out/faults)")
+    p.add_argument("--config", default=None, metavar="FILE.toml",
+                   help="offboard configuration every flight starts from (as pvtol fly --config), e.g. "
+                   "[thrust] estimate_hover = true")
     p.set_defaults(func=handler)
 
 
@@ -58,8 +61,13 @@ def handler(args: argparse.Namespace) -> int:
     else:
         matrix = [F.with_seed(f, args.seed) for f in F.parse_faults(args.faults)]
     out = Path(args.out)
+    base = None
+    if args.config:
+        from offboard.config import load_config
+
+        base = load_config(args.config)
     results = F.run_campaign(laws, matrix, quick=args.quick, out_dir=out, workers=min(args.workers, 2),
-                             progress=F.progress_printer(sys.stderr))
+                             progress=F.progress_printer(sys.stderr), base=base)
     doc: dict = {"mission": "quick" if args.quick else "paper", "seed": args.seed, "laws": laws,
                  "rows": [F.row(r) for r in results], "flights": results}
     if args.monte_carlo:
