@@ -177,8 +177,8 @@ def test_heartbeat_lost_lands(tmp_path):
                     relay.block("down", [M.MAVLINK_MSG_ID_HEARTBEAT])
                     blocked["t"] = s["t"]
 
-            result = fly_run(cfg, mission=SHORT, log_path=tmp_path / "hb.mcap", on_status=on_status,
-                             max_duration_s=60.0)
+            result = fly_run(cfg, mission=SetpointMission([(0.0, 2.0, 1.0)], 8.0, (-2.0, 1.0)),
+                             log_path=tmp_path / "hb.mcap", on_status=on_status, max_duration_s=60.0)
         counts = relay.counters.as_dict()
     assert "t" in blocked and counts["blocked"]["down"] >= 1
     assert result.outcome == "failsafe"

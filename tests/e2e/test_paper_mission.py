@@ -45,11 +45,12 @@ def test_lb_paper_mission_converges(fly, autopilot):
 
 
 def test_lb_reaches_every_setpoint_with_time(fly):
-    """Given segments of 60 s (six time constants), LB reaches every set-point of the paper's mission."""
-    mission = SetpointMission([(0.0, 2.0, 1.0), (60.0, 4.0, 1.0), (120.0, 5.0, 1.0)], 180.0, (-2.0, 1.0))
-    result, summary = fly("lb", mission=mission, max_duration_s=260.0)
+    """Given segments of 50 s (five time constants of its slowest pole, -0.1 1/s: 4 m x e^-5 = 0.027 m), LB reaches
+    every set-point of the paper's mission."""
+    mission = SetpointMission([(0.0, 2.0, 1.0), (50.0, 4.0, 1.0), (100.0, 5.0, 1.0)], 150.0, (-2.0, 1.0))
+    result, summary = fly("lb", mission=mission, max_duration_s=230.0)
     assert result.outcome == "completed", summary
-    assert max(segment_end_errors(result, (0.0, 60.0, 120.0))) < 0.05
+    assert max(segment_end_errors(result, (0.0, 50.0, 100.0))) < 0.05
     assert all(s is not None for s in summary["metrics"]["settling_time_s"])
 
 
