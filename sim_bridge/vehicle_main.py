@@ -37,7 +37,7 @@ import time
 
 from interfaces.frames import ned_from_planar, quat_conjugate, quat_from_euler, rotate
 from interfaces.mavlink import mavlink
-from interfaces.zenoh_session import open_session
+from interfaces.zenoh_session import open_session, wait_for_subscribers
 from sim_bridge.config import VehicleConfig
 from sim_bridge.lockstep import LockstepSync
 from sim_bridge.mavlink_endpoint import MavlinkEndpoint
@@ -374,8 +374,11 @@ class SimVehicle:
                         break
                     if not mocap_started:
                         # the mocap stream starts with the clock, at the first answered sync point: a client that
-                        # subscribed before answering T = 0 misses no pose
+                        # subscribed before answering T = 0 misses no pose, once its subscription has reached our
+                        # publisher (Zenoh drops samples put before that: pose 0 lost under load made the start,
+                        # and so the whole flight, depend on the wall clock)
                         mocap_started = True
+                        self._await_mocap_subscriber()
                         self._feed_mocap()
                 if sync.realtime:
                     self._pace()
@@ -416,6 +419,13 @@ class SimVehicle:
         stamp = world_ns if self.lockstep else time.time_ns()
         mocap.update(world_ns, pos, q, stamp)
         self._mocap_next_ns = _mocap_next_event_ns(mocap) - offset
+
+    def _await_mocap_subscriber(self, timeout_s: float = 1.0) -> None:
+        """Lockstep: wait (wall clock, bounded below the client's 2 s sync timeout) for a mocap subscriber."""
+        if self.mocap is None:
+            return
+        if not wait_for_subscribers(self.mocap.publisher, timeout_s):
+            log.warning("lockstep: no mocap subscriber after %.1f s; starting the mocap stream anyway", timeout_s)
 
     # -- the reboot fault ([sim] reboot_at_s) -------------------------------------------------------------------------
     def _reboot(self) -> None:

@@ -1,4 +1,5 @@
-"""Each law flies the paper mission on both autopilot flavours, over MAVLink and Zenoh, and reaches its set-points."""
+"""Each law flies the paper mission over MAVLink and Zenoh (both autopilot flavours among them), and reaches its
+set-points."""
 
 from __future__ import annotations
 
@@ -10,8 +11,10 @@ from offboard.missions import SetpointMission
 from tests.e2e.conftest import segment_end_errors
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
-@pytest.mark.parametrize("controller", ["nlb", "ns", "hsc"])
+# Every law and both flavours, not every pair (suite time): the fault campaign flies every law's paper mission on PX4,
+# and test_sim_agreement the HSC's once more.
+@pytest.mark.parametrize(("controller", "autopilot"),
+                         [("nlb", "px4"), ("ns", "ardupilot"), ("hsc", "px4"), ("hsc", "ardupilot")])
 def test_law_flies_paper_mission(fly, controller, autopilot):
     result, summary = fly(controller, autopilot=autopilot)
     assert result.outcome == "completed", summary
@@ -34,7 +37,7 @@ def test_law_flies_paper_mission(fly, controller, autopilot):
     assert order == ["stream_idle", "arming", "enter_offboard", "takeoff", "mission", "land", "disarm", "done"]
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+@pytest.mark.parametrize("autopilot", ["ardupilot"])  # PX4: test_lb_reaches_every_setpoint_with_time
 def test_lb_paper_mission_converges(fly, autopilot):
     """LB's slowest pole is -k4 = -0.1 1/s: in 20 s segments it converges but cannot settle (as in `pvtol sim`)."""
     result, summary = fly("lb", autopilot=autopilot)
