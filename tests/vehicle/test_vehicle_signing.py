@@ -233,7 +233,9 @@ def test_px4_refuses_an_unsigned_blank_key_and_ardupilot_any_setup_signing_while
         assert c.arm(False) == M.MAV_RESULT_ACCEPTED
         c.conn.mav.setup_signing_send(1, 1, list(KEY), mavlink_signing.timestamp_now())
         assert wait_until(lambda: signing_stats(v)["enabled"])
-        assert (tmp_path / "ap.key").read_bytes() == KEY
+        # the key is saved right after it is installed, on the vehicle's thread: wait for that too
+        key_file = tmp_path / "ap.key"
+        assert wait_until(lambda: key_file.exists() and key_file.read_bytes() == KEY)
     finally:
         v.stop()
         v.close()
