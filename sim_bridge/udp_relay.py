@@ -59,10 +59,8 @@ class RelayCounters:
 
 def frame_msg_id(data: bytes) -> int | None:
     """The message id of the MAVLink frame a datagram starts with (``None`` if it is not one)."""
-    if len(data) >= 10 and data[0] == 0xFD:
-        return data[7] | data[8] << 8 | data[9] << 16
-    if len(data) >= 6 and data[0] == 0xFE:
-        return data[5]
+    for _, msg_id, _ in _frames(data):
+        return msg_id
     return None
 
 

@@ -146,7 +146,6 @@ class SimVehicle:
         self._wall0 = 0.0
         self._k0 = 0
         self._wall_start = 0.0
-        self._last_hb_wall = 0.0
         self._closed = False
         self._mocap_next_ns = 0
         self._error: BaseException | None = None
@@ -478,7 +477,6 @@ class SimVehicle:
         self.scheduler, self.sync = self._fresh_streams()
         self._clients.clear()
         self._reject_text_t.clear()
-        self._last_hb_wall = 0.0
         self._wall0 = time.monotonic()
         self._k0 = sim.steps
         log.warning("fault: autopilot rebooted at t = %.3f s (world): time_boot_ms from 0, disarmed, %s",
@@ -566,8 +564,6 @@ class SimVehicle:
 
     # -- outgoing ---------------------------------------------------------------------------------------------------
     def _send_stream(self, mid: int) -> None:
-        if mid == ID_HEARTBEAT:
-            self._last_hb_wall = time.monotonic()
         self.endpoint.send(self._builders[mid]())
 
     def _flush_events(self) -> None:

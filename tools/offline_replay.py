@@ -143,15 +143,18 @@ class OfflineResult:
                 else "mocap-only log")
         line = (f"replayed {self.ticks} ticks of a {what} offline through {self.controller}/{self.params} "
                 f"({self.poses_used} poses) in {self.wall_s:.2f} s")
-        if self.out_path is not None:
-            line += f" into {self.out_path}"
+        return line + self.outcome_text()
+
+    def outcome_text(self) -> str:
+        """The summary line's tail: the output path, the largest differences to the logged commands, NaN counts."""
+        text = f" into {self.out_path}" if self.out_path is not None else ""
         c = self.comparison
         if c and c.get("ticks"):
             diffs = ", ".join(f"{k} {c[k]:.3g}" for k in ("u1", "u2", "theta_d") if c.get(k) is not None)
-            line += f"; vs logged commands ({c['ticks']} ticks) max |diff|: {diffs}"
+            text += f"; vs logged commands ({c['ticks']} ticks) max |diff|: {diffs}"
         if self.nonfinite_commands:
-            line += f"; {self.nonfinite_commands} non-finite commands"
-        return line
+            text += f"; {self.nonfinite_commands} non-finite commands"
+        return text
 
 
 def default_out_path(log_path: str | Path, controller: str) -> Path:

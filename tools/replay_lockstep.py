@@ -505,15 +505,7 @@ class LockstepResult:
                 f"{r.sync_points} sync points, {r.published} poses published, {c.received} received, "
                 f"{c.rejected} rejected, {r.wall_s:.2f} s wall ({r.sync_rate_hz:.0f} sync points/s, "
                 f"{r.realtime_factor:.1f}x real time)")
-        if o.out_path is not None:
-            line += f" into {o.out_path}"
-        cmp = o.comparison
-        if cmp and cmp.get("ticks"):
-            diffs = ", ".join(f"{k} {cmp[k]:.3g}" for k in ("u1", "u2", "theta_d") if cmp.get(k) is not None)
-            line += f"; vs logged commands ({cmp['ticks']} ticks) max |diff|: {diffs}"
-        if o.nonfinite_commands:
-            line += f"; {o.nonfinite_commands} non-finite commands"
-        return line
+        return line + o.outcome_text()
 
 
 def _open(listen, connect, config_file, *, consumer: bool) -> zenoh.Session:
