@@ -184,7 +184,9 @@ def test_heartbeat_lost_lands(tmp_path):
     assert result.outcome == "failsafe"
     first = result.failsafes[0]
     assert first["kind"] == "heartbeat_lost", result.failsafes
-    assert 1.3 < first["t"] - blocked["t"] < 2.8  # heartbeat_timeout_s 1.5 s after the last one got through
+    # heartbeat_timeout_s (1.5 s) after the last one that got through, which came up to one 1 Hz period before the
+    # block (and the machine may be loaded)
+    assert 0.4 < first["t"] - blocked["t"] < 2.8
     # The mode is in the HEARTBEAT, which is blocked: the landing shows in the telemetry that still flows.
     log = read_flight_log(result.log_path)
     t_land = next(e["t"] for e in result.events if e["type"] == "state" and e["to"] == "failsafe_land")
