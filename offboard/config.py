@@ -82,7 +82,8 @@ class MavlinkConfig:
     ``"auto"`` (from the heartbeat), ``"px4"`` or ``"ardupilot"``. ``command_timeout_s`` / ``command_retries``:
     COMMAND_LONG retries. ``forward_mocap``: send the pose as VISION_POSITION_ESTIMATE / ODOMETRY at
     ``forward_mocap_rate_hz``. ``signing_key_file``: MAVLink 2 signing key ("" = no signing);
-    ``require_signing``: drop unsigned messages."""
+    ``require_signing``: drop unsigned messages. ``attitude_min_rate_hz``: the loop asks for ATTITUDE at its own
+    rate and does not arm until it arrives at least this fast (``offboard.stream_requests``)."""
 
     connstr: str = "udpin:0.0.0.0:14540"
     system_id: int = 1
@@ -96,6 +97,7 @@ class MavlinkConfig:
     forward_mocap_rate_hz: float = 30.0
     signing_key_file: str = ""
     require_signing: bool = False
+    attitude_min_rate_hz: float = 50.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.connstr, str) or not self.connstr:
@@ -107,6 +109,7 @@ class MavlinkConfig:
         _number("command_timeout_s", self.command_timeout_s, lo=0, lo_open=True)
         _integer("command_retries", self.command_retries, 0, 100)
         _number("forward_mocap_rate_hz", self.forward_mocap_rate_hz, lo=0, hi=200, lo_open=True)
+        _number("attitude_min_rate_hz", self.attitude_min_rate_hz, lo=1, hi=2000)
         if self.require_signing and not self.signing_key_file:
             raise ValueError("require_signing needs signing_key_file")
 

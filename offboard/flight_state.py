@@ -87,6 +87,8 @@ class FlightInputs:
     since the last tick. ``failsafes``: names of the triggered failsafes whose action is LAND.
     ``arm_rejected``, ``offboard_rejected``: the link gave up on the command (denied / no ACK after retries).
     ``vehicle_rebooted``: the vehicle's ``time_boot_ms`` restarted during this run (sticky).
+    ``streams_ok``: every required telemetry stream arrives at its minimum rate (``offboard.stream_requests``);
+    ``streams_missing``: what is missing and how to fix it, for the time-out message.
     """
 
     heartbeat_ok: bool = False
@@ -103,6 +105,8 @@ class FlightInputs:
     failsafes: tuple[str, ...] = ()
     arm_rejected: bool = False
     offboard_rejected: bool = False
+    streams_ok: bool = True
+    streams_missing: str = ""
 
     @property
     def inputs_ok(self) -> bool:
@@ -115,6 +119,8 @@ class FlightInputs:
     def missing_inputs(self) -> str:
         names = [n for n, ok in (("heartbeat", self.heartbeat_ok), ("mocap", self.mocap_fresh),
                                  ("attitude", self.attitude_fresh)) if not ok]
+        if not self.streams_ok:
+            names.append(self.streams_missing or "telemetry streams")
         return ", ".join(names) or "none"
 
 
@@ -174,8 +180,8 @@ def transition(state: FlightState, inputs: FlightInputs, t: float, *, entered_t:
     if state is S.WAIT_INPUTS:
         if i.abort_requested:
             return S.ABORTED, "abort requested while waiting for inputs"
-        if i.inputs_ok:
-            return S.STREAM_IDLE, "inputs ready: heartbeat, mocap and attitude fresh"
+        if i.inputs_ok and i.streams_ok:
+            return S.STREAM_IDLE, "inputs ready: heartbeat, mocap and attitude fresh, telemetry streams arriving"
         if timed_out(config.wait_inputs_timeout_s):
             return S.ABORTED, f"inputs not ready after {config.wait_inputs_timeout_s} s (missing: " \
                               f"{i.missing_inputs()})"

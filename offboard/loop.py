@@ -31,12 +31,15 @@ from offboard.failsafe import (
 from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine
 from offboard.missions import Mission, land_profile, takeoff_profile
 from offboard.setpoint import AttitudeSetpoint
+from offboard.stream_requests import StreamRequests, required_streams
 from offboard.ticker import REBOOT_BACKSTEP_MS
 
 MAV_LANDED_STATE_ON_GROUND = 1
 AIRBORNE_M = 0.3
 GROUND_M = 0.05
 S = FlightState
+_REQUEST_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE})
+"""States in which missing streams are (re-)requested: before arming, where a command job delays nothing."""
 
 
 @dataclass
@@ -113,6 +116,8 @@ class OffboardLoop:
         """Law -> setpoint, built once the hover thrust is known (``_prepare``)."""
         self.hover_thrust: float | None = cfg.thrust.hover_thrust
         self.runner = CommandRunner(inline=self.lockstep)
+        self.streams = StreamRequests(required_streams(cfg.rate_hz, cfg.mavlink.attitude_min_rate_hz),
+                                      lockstep=self.lockstep)
         self._last_answer = None
         if self.lockstep and hasattr(ticker, "resend"):
             ticker.resend = self._resend_answer
@@ -166,7 +171,6 @@ class OffboardLoop:
                 if self.fsm is None:
                     self.fsm = FlightStateMachine(tick.t, self.cfg.sequence)
                     t_start = tick.t
-                    self._request_streams()
                 self._tick(tick)
                 if self.fsm.state.terminal:
                     break
@@ -213,22 +217,12 @@ class OffboardLoop:
                                    "send_errors": v.send_errors}
         return c
 
-    def _request_streams(self) -> None:
-        """Ask for the messages the loop reads (ATTITUDE at the loop rate: in lockstep it is the sync message)."""
-        from interfaces.mavlink import mavlink as M
+    def _measure_stream(self, spec):
+        return self.link.message_rate(spec.msg_id)
 
-        rates = ((M.MAVLINK_MSG_ID_ATTITUDE, self.cfg.rate_hz), (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 50.0),
-                 (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 30.0), (M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0))
-
-        def request() -> bool:
-            ok = True
-            for mid, hz in rates:
-                res = self.link.set_message_interval(mid, hz, timeout_s=self.cfg.mavlink.command_timeout_s,
-                                                     retries=self.cfg.mavlink.command_retries)
-                ok = ok and res.ok
-            return ok
-
-        self._jobs["streams"] = self.runner.submit("set_message_interval", request)
+    def _request_stream(self, spec):
+        return self.link.set_message_interval(spec.msg_id, spec.rate_hz, timeout_s=self.cfg.mavlink.command_timeout_s,
+                                              retries=self.cfg.mavlink.command_retries)
 
     # ------------------------------------------------------------------------------------------------ tick
     def _tick(self, tick) -> None:
@@ -239,6 +233,8 @@ class OffboardLoop:
         self._read_inputs(t, snap, now_capture_s)
         est = self.estimator.estimate(now_capture_s) if self.estimator.ready else None
         self._maybe_prepare(t, snap)
+        if self.fsm.state in _REQUEST_STATES:
+            self.streams.update(t, snap.connected, self._measure_stream, self._request_stream, self.runner.submit)
 
         state = self.fsm.state
         flying = state.runs_law
@@ -404,7 +400,12 @@ class OffboardLoop:
                                                     self.cfg.mission.takeoff_tolerance_m)
         mission_done = self.fsm.state is S.MISSION and t - self._t_phase0 >= self.mission.duration_s
         abort = self._abort_edge() or self._aborted_reason is not None
+        streams_ok, streams_missing = True, ""
+        if self.fsm.state is S.WAIT_INPUTS and not self.streams.ok(self._measure_stream):
+            streams_ok = False
+            streams_missing = "; ".join(self.streams.problems(self._measure_stream, snap.flavour))
         return FlightInputs(
+            streams_ok=streams_ok, streams_missing=streams_missing,
             heartbeat_ok=self._fresh(self._t_heartbeat, t, fs.heartbeat_timeout_s) and self._prep_ok,
             mocap_fresh=self._fresh(self._t_mocap, t, fs.mocap_timeout_s) and est is not None,
             attitude_fresh=self._fresh(self._t_att, t, fs.attitude_timeout_s),

@@ -61,18 +61,46 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import enum
 import math
-import select
 import struct
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
 
 from interfaces import mavlink_signing
 from interfaces.mavlink import mavlink, mavutil
 from offboard import autopilot_flavour as af
+from offboard.link_transport import StreamTransport, UdpTransport
+from offboard.message_rates import MessageRate, MessageRates
+from offboard.link_types import (
+    ANGLE_LIMIT_RAD,
+    POSITION_LIMIT_M,
+    RATE_LIMIT_RAD_S,
+    UNIT_QUATERNION_TOLERANCE,
+    VALUE_CHECKS,
+    VELOCITY_LIMIT_M_S,
+    AckResult,
+    Attitude,
+    AttitudeQuaternion,
+    CommandError,
+    CommandResult,
+    ExtendedStateRecord,
+    GuidedOptionsCheck,
+    HeartbeatRecord,
+    LinkCounters,
+    LinkError,
+    LinkSnapshot,
+    LocalPosition,
+    MutableCounters,
+    NotConnectedError,
+    ParamError,
+    ParamValue,
+    RawParam,
+    SetpointError,
+    StatusText,
+    VehicleConfigError,
+    payload_head,
+)
 
 __all__ = [
     "ANGLE_LIMIT_RAD",
@@ -110,379 +138,6 @@ _UDP_MAX = 65535
 _ZERO3 = (0.0, 0.0, 0.0)
 _THROTTLE_IGNORE = 64
 _PARAM_MAILBOX_MAX = 4096  # distinct parameter names kept (a full PX4/ArduPilot list fits; junk cannot grow it)
-
-ANGLE_LIMIT_RAD = 100.0
-"""|roll|, |pitch|, |yaw| of an accepted ATTITUDE [rad]: wrapped angles are within pi; this only refuses nonsense."""
-RATE_LIMIT_RAD_S = 1000.0
-"""|body rate| of an accepted ATTITUDE / ATTITUDE_QUATERNION [rad/s] (gyros saturate near 35-70 rad/s)."""
-POSITION_LIMIT_M = 1.0e6
-"""|x|, |y|, |z| of an accepted LOCAL_POSITION_NED [m]."""
-VELOCITY_LIMIT_M_S = 1.0e4
-"""|vx|, |vy|, |vz| of an accepted LOCAL_POSITION_NED [m/s]."""
-UNIT_QUATERNION_TOLERANCE = 1e-3
-"""Allowed | |q| - 1 | of an accepted ATTITUDE_QUATERNION (float32 on the wire stays far inside it)."""
-
-
-# --------------------------------------------------------------------------------------------------- errors
-
-
-class LinkError(RuntimeError):
-    """Any failure of the vehicle link; the message names what was wrong."""
-
-
-class NotConnectedError(LinkError):
-    """No vehicle address yet (``udpin:`` before the first vehicle frame) or the link is closed."""
-
-
-class CommandError(LinkError):
-    """A command the caller required to succeed did not (see ``CommandResult.raise_for_result``)."""
-
-
-class ParamError(LinkError):
-    """A parameter could not be read or set."""
-
-
-class VehicleConfigError(LinkError):
-    """The vehicle is configured in a way the offboard runtime cannot fly (hover thrust, GUID_OPTIONS, ...)."""
-
-
-class SetpointError(LinkError, ValueError):
-    """A setpoint that must not reach the wire (non-finite, thrust out of [0, 1], THROTTLE_IGNORE)."""
-
-
-# --------------------------------------------------------------------------------------------------- records
-
-
-@dataclass(frozen=True, slots=True)
-class Attitude:
-    """Newest ATTITUDE [rad, rad/s] with its local receive time ``t_rx`` [s, link clock].
-
-    ``lk_pose_seq`` is the lockstep NAMED_VALUE_INT value that arrived before this ATTITUDE (``None`` if none did);
-    ``lk_pose_seq_time_boot_ms`` is that message's own time stamp (equal to ``time_boot_ms`` when in step).
-    """
-
-    time_boot_ms: int
-    roll: float
-    pitch: float
-    yaw: float
-    rollspeed: float
-    pitchspeed: float
-    yawspeed: float
-    t_rx: float
-    lk_pose_seq: int | None = None
-    lk_pose_seq_time_boot_ms: int | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class AttitudeQuaternion:
-    """Newest ATTITUDE_QUATERNION: ``q_frd_ned`` (w, x, y, z), body rates [rad/s]."""
-
-    time_boot_ms: int
-    q_frd_ned: tuple[float, float, float, float]
-    rollspeed: float
-    pitchspeed: float
-    yawspeed: float
-    t_rx: float
-
-
-@dataclass(frozen=True, slots=True)
-class LocalPosition:
-    """Newest LOCAL_POSITION_NED [m, m/s]."""
-
-    time_boot_ms: int
-    position_ned: tuple[float, float, float]
-    velocity_ned: tuple[float, float, float]
-    t_rx: float
-
-
-@dataclass(frozen=True, slots=True)
-class StatusText:
-    severity: int
-    text: str
-    t_rx: float
-
-
-@dataclass(frozen=True, slots=True)
-class _Heartbeat:
-    autopilot: int
-    vehicle_type: int
-    base_mode: int
-    custom_mode: int
-    system_status: int
-    flavour: str
-    mode: str
-    in_offboard: bool
-    armed: bool
-    t_rx: float
-
-
-@dataclass(frozen=True, slots=True)
-class _ExtState:
-    landed_state: int
-    vtol_state: int
-    t_rx: float
-
-
-@dataclass(frozen=True, slots=True)
-class LinkCounters:
-    """Monotonic counters since the link opened."""
-
-    rx_bytes: int = 0
-    rx_messages: int = 0  # accepted frames from the target system/component
-    bad_crc: int = 0
-    parse_errors: int = 0  # junk bytes, bad lengths, truncated datagrams, undecodable frames
-    unknown_messages: int = 0  # ids the dialect does not know
-    signature_rejected: int = 0  # unsigned (when required) or badly signed frames dropped
-    signed_accepted: int = 0
-    other_system: int = 0  # frames from any other system id, dropped
-    other_component: int = 0  # frames from another component of the target system, dropped
-    ignored_heartbeats: int = 0  # subset of the two above that were HEARTBEATs
-    invalid_values: int = 0  # target telemetry with NaN/inf or out-of-range values (or a non-unit quaternion), dropped
-    wrong_target: int = 0  # target COMMAND_ACK / TIMESYNC requests addressed to another system or component, ignored
-    signature_old_timestamp: int = 0  # subset of signature_rejected: correctly signed but too old (replay)
-    handler_errors: int = 0
-    tx_messages: int = 0
-    tx_errors: int = 0
-    tx_no_peer: int = 0
-    heartbeats_sent: int = 0
-    setpoints_sent: int = 0
-    setpoints_rejected: int = 0
-    commands_sent: int = 0  # COMMAND_LONG transmissions, retries included
-    command_retries: int = 0
-    param_requests: int = 0
-    timesync_answered: int = 0
-    timesync_responses: int = 0
-    statustext_callback_errors: int = 0
-
-
-class _MutableCounters:
-    __slots__ = tuple(f.name for f in fields(LinkCounters))
-
-    def __init__(self) -> None:
-        for name in self.__slots__:
-            setattr(self, name, 0)
-
-    def freeze(self) -> LinkCounters:
-        return LinkCounters(**{name: getattr(self, name) for name in self.__slots__})
-
-
-@dataclass(frozen=True, slots=True)
-class LinkSnapshot:
-    """Everything the loop reads from the vehicle, at time ``t`` [s, link clock]. Ages are ``t - t_rx``."""
-
-    t: float
-    connected: bool  # a target heartbeat arrived within heartbeat_timeout_s
-    heartbeat_age_s: float | None
-    flavour: str  # "px4" | "ardupilot" | "unknown" (override or detected)
-    autopilot: int | None
-    vehicle_type: int | None
-    base_mode: int | None
-    custom_mode: int | None
-    system_status: int | None
-    armed: bool
-    mode: str
-    in_offboard: bool  # PX4 OFFBOARD / ArduPilot GUIDED_NOGPS
-    landed_state: int | None  # MAV_LANDED_STATE
-    landed_state_name: str | None
-    attitude: Attitude | None
-    attitude_age_s: float | None
-    attitude_q: AttitudeQuaternion | None
-    attitude_q_age_s: float | None
-    local_position: LocalPosition | None
-    local_position_age_s: float | None
-    statustexts: tuple[StatusText, ...]
-    lk_pose_seq: int | None
-    timesync_rtt_s: float | None
-    timesync_offset_ns: int | None  # vehicle clock - our wire clock, from our own TIMESYNC requests
-    counters: LinkCounters
-
-
-class AckResult(enum.Enum):
-    """COMMAND_ACK result (MAV_RESULT values) plus the link's own outcomes (negative)."""
-
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-    IN_PROGRESS = 5  # returned only if the final ACK never came
-    CANCELLED = 6
-    COMMAND_LONG_ONLY = 7
-    COMMAND_INT_ONLY = 8
-    UNSUPPORTED_MAV_FRAME = 9
-    TIMEOUT = -1  # no ACK after every attempt
-    UNKNOWN = -2  # a result code this dialect does not know
-
-    @classmethod
-    def from_mav(cls, value: int) -> AckResult:
-        try:
-            return cls(int(value))
-        except ValueError:
-            return cls.UNKNOWN
-
-
-@dataclass(frozen=True, slots=True)
-class CommandResult:
-    command: int
-    result: AckResult
-    attempts: int  # transmissions (1 + retries used)
-    elapsed_s: float
-    mav_result: int | None = None  # raw COMMAND_ACK.result
-    progress: int | None = None
-    result_param2: int | None = None
-
-    @property
-    def ok(self) -> bool:
-        return self.result is AckResult.ACCEPTED
-
-    def raise_for_result(self) -> CommandResult:
-        if not self.ok:
-            raise CommandError(
-                f"command {_command_name(self.command)} ({self.command}): {self.result.name} "
-                f"after {self.attempts} attempt(s), {self.elapsed_s:.3f} s"
-            )
-        return self
-
-
-@dataclass(frozen=True, slots=True)
-class ParamValue:
-    name: str
-    value: float | int  # int for integer MAV_PARAM_TYPEs
-    param_type: int
-    index: int
-    count: int
-
-
-@dataclass(frozen=True, slots=True)
-class GuidedOptionsCheck:
-    ok: bool
-    value: int | None
-    message: str
-
-
-@dataclass(frozen=True, slots=True)
-class _RawParam:
-    name: str
-    raw: bytes
-    param_type: int
-    index: int
-    count: int
-
-
-def _command_name(command: int) -> str:
-    entry = mavlink.enums.get("MAV_CMD", {}).get(command)
-    return entry.name if entry is not None else f"MAV_CMD({command})"
-
-
-def _payload_head(msg, n: int = 4) -> bytes:
-    """First ``n`` payload bytes of a received frame (zero-extended: MAVLink 2 trims trailing zeros)."""
-    buf = msg.get_msgbuf()
-    header = 10 if buf[0] == mavlink.PROTOCOL_MARKER_V2 else 6
-    return bytes(buf[header : header + n]).ljust(n, b"\0")
-
-
-def _finite_within(limit: float, *values: float) -> bool:
-    isfinite = math.isfinite
-    return all(isfinite(v) and -limit <= v <= limit for v in values)
-
-
-def _attitude_ok(msg) -> bool:
-    return _finite_within(ANGLE_LIMIT_RAD, msg.roll, msg.pitch, msg.yaw) and _finite_within(
-        RATE_LIMIT_RAD_S, msg.rollspeed, msg.pitchspeed, msg.yawspeed
-    )
-
-
-def _attitude_quaternion_ok(msg) -> bool:
-    q = (msg.q1, msg.q2, msg.q3, msg.q4)
-    if not _finite_within(2.0, *q) or not _finite_within(RATE_LIMIT_RAD_S, msg.rollspeed, msg.pitchspeed,
-                                                         msg.yawspeed):
-        return False
-    return abs(math.sqrt(sum(v * v for v in q)) - 1.0) <= UNIT_QUATERNION_TOLERANCE
-
-
-def _local_position_ok(msg) -> bool:
-    return _finite_within(POSITION_LIMIT_M, msg.x, msg.y, msg.z) and _finite_within(
-        VELOCITY_LIMIT_M_S, msg.vx, msg.vy, msg.vz
-    )
-
-
-_VALUE_CHECKS: dict[int, Callable[[object], bool]] = {
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: _attitude_ok,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion_ok,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position_ok,
-}
-"""Telemetry the loop reads, validated before it reaches the snapshot (module docstring)."""
-
-
-# --------------------------------------------------------------------------------------------------- transports
-
-
-class _UdpTransport:
-    datagram = True
-
-    def __init__(self, sock, dest, learn_peer: bool) -> None:
-        self.sock = sock
-        self.peer = dest
-        self.learn_peer = learn_peer
-
-    def wait_readable(self, timeout: float) -> bool:
-        readable, _, _ = select.select([self.sock], [], [], timeout)
-        return bool(readable)
-
-    def read(self) -> list[tuple[bytes, object]]:
-        out = []
-        for _ in range(256):
-            try:
-                data, addr = self.sock.recvfrom(_UDP_MAX)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:  # e.g. ECONNREFUSED reported for an earlier send
-                break
-            out.append((data, addr))
-        return out
-
-    def write(self, buf: bytes) -> None:
-        peer = self.peer
-        if peer is None:
-            raise NotConnectedError("no vehicle address yet: nothing received from the target system/component")
-        self.sock.sendto(buf, peer)
-
-    def close(self) -> None:
-        self.sock.close()
-
-
-class _StreamTransport:
-    """TCP / serial through the mavutil connection object (frames may span reads)."""
-
-    datagram = False
-    learn_peer = False
-
-    def __init__(self, conn) -> None:
-        self.conn = conn
-        self.peer = True
-
-    def wait_readable(self, timeout: float) -> bool:
-        fd = getattr(self.conn, "fd", None)
-        if fd is None:
-            time.sleep(min(timeout, 0.005))
-            return True
-        readable, _, _ = select.select([fd], [], [], timeout)
-        return bool(readable)
-
-    def read(self) -> list[tuple[bytes, object]]:
-        data = self.conn.recv(4096)
-        if not data:
-            return []
-        if isinstance(data, str):
-            data = data.encode("latin-1")
-        return [(bytes(data), None)]
-
-    def write(self, buf: bytes) -> None:
-        self.conn.write(buf)
-
-    def close(self) -> None:
-        self.conn.close()
-
 
 # --------------------------------------------------------------------------------------------------- the link
 
@@ -570,9 +225,9 @@ class MavlinkLink:
         if isinstance(conn, mavutil.mavudp):
             server = bool(conn.udp_server)
             dest = None if server else conn.destination_addr
-            self._transport = _UdpTransport(conn.port, dest, learn_peer=server or bool(conn.broadcast))
+            self._transport = UdpTransport(conn.port, dest, learn_peer=server or bool(conn.broadcast))
         else:
-            self._transport = _StreamTransport(conn)
+            self._transport = StreamTransport(conn)
 
         # One encoder (sends, under _tx_lock) and one parser (reader thread only).
         self._tx_mav = mavlink.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
@@ -598,23 +253,24 @@ class MavlinkLink:
         self._param_lock = threading.Lock()
         self._lock = threading.Lock()
         self._cv = threading.Condition(self._lock)
-        self._c = _MutableCounters()
+        self._c = MutableCounters()
         self._gen = 0  # bumps on every accepted message (wakes waiters)
-        self._heartbeat: _Heartbeat | None = None
+        self._heartbeat: HeartbeatRecord | None = None
         self._detected_flavour = af.UNKNOWN
         self._attitude: Attitude | None = None
         self._attitude_q: AttitudeQuaternion | None = None
         self._local_position: LocalPosition | None = None
-        self._ext_state: _ExtState | None = None
+        self._ext_state: ExtendedStateRecord | None = None
         self._statustexts: collections.deque[StatusText] = collections.deque(maxlen=statustext_depth)
         self._st_chunks: dict[int, list[str]] = {}
         self._lk_pending: tuple[int, int] | None = None  # (value, time_boot_ms)
         self._acks: dict[int, tuple[int, object]] = {}
-        self._params: dict[str, tuple[int, _RawParam]] = {}
+        self._params: dict[str, tuple[int, RawParam]] = {}
         self._ts_pending: int | None = None
         self._ts_rtt_s: float | None = None
         self._ts_offset_ns: int | None = None
         self._last_reader_error: str | None = None
+        self._rates = MessageRates()
 
         self._t0 = clock()
         self._closed = False
@@ -716,6 +372,11 @@ class MavlinkLink:
             timesync_offset_ns=self._ts_offset_ns,
             counters=self._c.freeze(),
         )
+
+    def message_rate(self, msg_id: int) -> MessageRate:
+        """How often ``msg_id`` arrives from the target (count, rate over the last second, age; link clock)."""
+        with self._lock:
+            return self._rates.rate(int(msg_id), self._clock())
 
     def wait_until(self, predicate: Callable[[LinkSnapshot], bool], timeout_s: float) -> LinkSnapshot | None:
         """Block until ``predicate(snapshot)`` holds (re-checked on every accepted message); the snapshot, or None
@@ -1077,7 +738,7 @@ class MavlinkLink:
                 return got
         raise ParamError(f"parameter {name!r}: no PARAM_VALUE echo after {retries + 1} PARAM_SET(s)")
 
-    def _wait_param(self, name: str, seen: int, deadline: float) -> _RawParam | None:
+    def _wait_param(self, name: str, seen: int, deadline: float) -> RawParam | None:
         with self._cv:
             while True:
                 entry = self._params.get(name)
@@ -1089,7 +750,7 @@ class MavlinkLink:
                 self._cv.wait(remaining)
 
     @staticmethod
-    def _decode_param(raw: _RawParam, flavour: str) -> ParamValue:
+    def _decode_param(raw: RawParam, flavour: str) -> ParamValue:
         try:
             value = af.decode_param_value(raw.raw, raw.param_type, af.uses_bytewise_params(flavour))
         except ValueError as exc:
@@ -1232,7 +893,7 @@ class MavlinkLink:
             if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
                 c.ignored_heartbeats += 1
             return
-        check = _VALUE_CHECKS.get(msg_id)
+        check = VALUE_CHECKS.get(msg_id)
         if check is not None and not check(msg):
             c.invalid_values += 1
             return
@@ -1244,6 +905,7 @@ class MavlinkLink:
         with self._cv:
             self._gen += 1
             gen = self._gen
+            self._rates.arrived(msg_id, t_rx)
             if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
                 lk = self._lk_pending
                 self._attitude = Attitude(
@@ -1267,7 +929,7 @@ class MavlinkLink:
                     msg.time_boot_ms, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), t_rx
                 )
             elif msg_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-                self._ext_state = _ExtState(int(msg.landed_state), int(msg.vtol_state), t_rx)
+                self._ext_state = ExtendedStateRecord(int(msg.landed_state), int(msg.vtol_state), t_rx)
             elif msg_id == mavlink.MAVLINK_MSG_ID_COMMAND_ACK:
                 tsys = getattr(msg, "target_system", 0)
                 tcomp = getattr(msg, "target_component", 0)
@@ -1281,7 +943,7 @@ class MavlinkLink:
                 params.pop(name, None)  # re-insert: the dict's order is "least recently heard" first
                 params[name] = (
                     gen,
-                    _RawParam(name, _payload_head(msg), int(msg.param_type), int(msg.param_index),
+                    RawParam(name, payload_head(msg), int(msg.param_type), int(msg.param_index),
                               int(msg.param_count)),
                 )
                 if len(params) > _PARAM_MAILBOX_MAX:
@@ -1302,7 +964,7 @@ class MavlinkLink:
         self._detected_flavour = detected
         flavour = self._flavour_override or detected
         mode, in_offboard = af.decode_mode(flavour, msg.base_mode, msg.custom_mode, msg.type)
-        self._heartbeat = _Heartbeat(
+        self._heartbeat = HeartbeatRecord(
             int(msg.autopilot), int(msg.type), int(msg.base_mode), int(msg.custom_mode), int(msg.system_status),
             flavour, mode, in_offboard, bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED), t_rx,
         )

@@ -1,0 +1,316 @@
+"""What the vehicle link hands out and counts: errors, telemetry records, counters, the snapshot, command and
+parameter results, and the value checks applied before a record reaches the snapshot (``offboard.mavlink_link``).
+
+Plain data and pure functions, no I/O: split from the link so each of its parts can be read by name.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+
+from interfaces.mavlink import mavlink
+
+ANGLE_LIMIT_RAD = 100.0
+"""|roll|, |pitch|, |yaw| of an accepted ATTITUDE [rad]: wrapped angles are within pi; this only refuses nonsense."""
+RATE_LIMIT_RAD_S = 1000.0
+"""|body rate| of an accepted ATTITUDE / ATTITUDE_QUATERNION [rad/s] (gyros saturate near 35-70 rad/s)."""
+POSITION_LIMIT_M = 1.0e6
+"""|x|, |y|, |z| of an accepted LOCAL_POSITION_NED [m]."""
+VELOCITY_LIMIT_M_S = 1.0e4
+"""|vx|, |vy|, |vz| of an accepted LOCAL_POSITION_NED [m/s]."""
+UNIT_QUATERNION_TOLERANCE = 1e-3
+"""Allowed | |q| - 1 | of an accepted ATTITUDE_QUATERNION (float32 on the wire stays far inside it)."""
+
+
+# --------------------------------------------------------------------------------------------------- errors
+
+
+class LinkError(RuntimeError):
+    """Any failure of the vehicle link; the message names what was wrong."""
+
+
+class NotConnectedError(LinkError):
+    """No vehicle address yet (``udpin:`` before the first vehicle frame) or the link is closed."""
+
+
+class CommandError(LinkError):
+    """A command the caller required to succeed did not (see ``CommandResult.raise_for_result``)."""
+
+
+class ParamError(LinkError):
+    """A parameter could not be read or set."""
+
+
+class VehicleConfigError(LinkError):
+    """The vehicle is configured in a way the offboard runtime cannot fly (hover thrust, GUID_OPTIONS, ...)."""
+
+
+class SetpointError(LinkError, ValueError):
+    """A setpoint that must not reach the wire (non-finite, thrust out of [0, 1], THROTTLE_IGNORE)."""
+
+
+# --------------------------------------------------------------------------------------------------- records
+
+
+@dataclass(frozen=True, slots=True)
+class Attitude:
+    """Newest ATTITUDE [rad, rad/s] with its local receive time ``t_rx`` [s, link clock].
+
+    ``lk_pose_seq`` is the lockstep NAMED_VALUE_INT value that arrived before this ATTITUDE (``None`` if none did);
+    ``lk_pose_seq_time_boot_ms`` is that message's own time stamp (equal to ``time_boot_ms`` when in step).
+    """
+
+    time_boot_ms: int
+    roll: float
+    pitch: float
+    yaw: float
+    rollspeed: float
+    pitchspeed: float
+    yawspeed: float
+    t_rx: float
+    lk_pose_seq: int | None = None
+    lk_pose_seq_time_boot_ms: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeQuaternion:
+    """Newest ATTITUDE_QUATERNION: ``q_frd_ned`` (w, x, y, z), body rates [rad/s]."""
+
+    time_boot_ms: int
+    q_frd_ned: tuple[float, float, float, float]
+    rollspeed: float
+    pitchspeed: float
+    yawspeed: float
+    t_rx: float
+
+
+@dataclass(frozen=True, slots=True)
+class LocalPosition:
+    """Newest LOCAL_POSITION_NED [m, m/s]."""
+
+    time_boot_ms: int
+    position_ned: tuple[float, float, float]
+    velocity_ned: tuple[float, float, float]
+    t_rx: float
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    severity: int
+    text: str
+    t_rx: float
+
+
+@dataclass(frozen=True, slots=True)
+class HeartbeatRecord:
+    autopilot: int
+    vehicle_type: int
+    base_mode: int
+    custom_mode: int
+    system_status: int
+    flavour: str
+    mode: str
+    in_offboard: bool
+    armed: bool
+    t_rx: float
+
+
+@dataclass(frozen=True, slots=True)
+class ExtendedStateRecord:
+    landed_state: int
+    vtol_state: int
+    t_rx: float
+
+
+@dataclass(frozen=True, slots=True)
+class LinkCounters:
+    """Monotonic counters since the link opened."""
+
+    rx_bytes: int = 0
+    rx_messages: int = 0  # accepted frames from the target system/component
+    bad_crc: int = 0
+    parse_errors: int = 0  # junk bytes, bad lengths, truncated datagrams, undecodable frames
+    unknown_messages: int = 0  # ids the dialect does not know
+    signature_rejected: int = 0  # unsigned (when required) or badly signed frames dropped
+    signed_accepted: int = 0
+    other_system: int = 0  # frames from any other system id, dropped
+    other_component: int = 0  # frames from another component of the target system, dropped
+    ignored_heartbeats: int = 0  # subset of the two above that were HEARTBEATs
+    invalid_values: int = 0  # target telemetry with NaN/inf or out-of-range values (or a non-unit quaternion), dropped
+    wrong_target: int = 0  # target COMMAND_ACK / TIMESYNC requests addressed to another system or component, ignored
+    signature_old_timestamp: int = 0  # subset of signature_rejected: correctly signed but too old (replay)
+    handler_errors: int = 0
+    tx_messages: int = 0
+    tx_errors: int = 0
+    tx_no_peer: int = 0
+    heartbeats_sent: int = 0
+    setpoints_sent: int = 0
+    setpoints_rejected: int = 0
+    commands_sent: int = 0  # COMMAND_LONG transmissions, retries included
+    command_retries: int = 0
+    param_requests: int = 0
+    timesync_answered: int = 0
+    timesync_responses: int = 0
+    statustext_callback_errors: int = 0
+
+
+class MutableCounters:
+    __slots__ = tuple(f.name for f in fields(LinkCounters))
+
+    def __init__(self) -> None:
+        for name in self.__slots__:
+            setattr(self, name, 0)
+
+    def freeze(self) -> LinkCounters:
+        return LinkCounters(**{name: getattr(self, name) for name in self.__slots__})
+
+
+@dataclass(frozen=True, slots=True)
+class LinkSnapshot:
+    """Everything the loop reads from the vehicle, at time ``t`` [s, link clock]. Ages are ``t - t_rx``."""
+
+    t: float
+    connected: bool  # a target heartbeat arrived within heartbeat_timeout_s
+    heartbeat_age_s: float | None
+    flavour: str  # "px4" | "ardupilot" | "unknown" (override or detected)
+    autopilot: int | None
+    vehicle_type: int | None
+    base_mode: int | None
+    custom_mode: int | None
+    system_status: int | None
+    armed: bool
+    mode: str
+    in_offboard: bool  # PX4 OFFBOARD / ArduPilot GUIDED_NOGPS
+    landed_state: int | None  # MAV_LANDED_STATE
+    landed_state_name: str | None
+    attitude: Attitude | None
+    attitude_age_s: float | None
+    attitude_q: AttitudeQuaternion | None
+    attitude_q_age_s: float | None
+    local_position: LocalPosition | None
+    local_position_age_s: float | None
+    statustexts: tuple[StatusText, ...]
+    lk_pose_seq: int | None
+    timesync_rtt_s: float | None
+    timesync_offset_ns: int | None  # vehicle clock - our wire clock, from our own TIMESYNC requests
+    counters: LinkCounters
+
+
+class AckResult(enum.Enum):
+    """COMMAND_ACK result (MAV_RESULT values) plus the link's own outcomes (negative)."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5  # returned only if the final ACK never came
+    CANCELLED = 6
+    COMMAND_LONG_ONLY = 7
+    COMMAND_INT_ONLY = 8
+    UNSUPPORTED_MAV_FRAME = 9
+    TIMEOUT = -1  # no ACK after every attempt
+    UNKNOWN = -2  # a result code this dialect does not know
+
+    @classmethod
+    def from_mav(cls, value: int) -> AckResult:
+        try:
+            return cls(int(value))
+        except ValueError:
+            return cls.UNKNOWN
+
+
+@dataclass(frozen=True, slots=True)
+class CommandResult:
+    command: int
+    result: AckResult
+    attempts: int  # transmissions (1 + retries used)
+    elapsed_s: float
+    mav_result: int | None = None  # raw COMMAND_ACK.result
+    progress: int | None = None
+    result_param2: int | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.result is AckResult.ACCEPTED
+
+    def raise_for_result(self) -> CommandResult:
+        if not self.ok:
+            raise CommandError(
+                f"command {command_name(self.command)} ({self.command}): {self.result.name} "
+                f"after {self.attempts} attempt(s), {self.elapsed_s:.3f} s"
+            )
+        return self
+
+
+@dataclass(frozen=True, slots=True)
+class ParamValue:
+    name: str
+    value: float | int  # int for integer MAV_PARAM_TYPEs
+    param_type: int
+    index: int
+    count: int
+
+
+@dataclass(frozen=True, slots=True)
+class GuidedOptionsCheck:
+    ok: bool
+    value: int | None
+    message: str
+
+
+@dataclass(frozen=True, slots=True)
+class RawParam:
+    name: str
+    raw: bytes
+    param_type: int
+    index: int
+    count: int
+
+
+def command_name(command: int) -> str:
+    entry = mavlink.enums.get("MAV_CMD", {}).get(command)
+    return entry.name if entry is not None else f"MAV_CMD({command})"
+
+
+def payload_head(msg, n: int = 4) -> bytes:
+    """First ``n`` payload bytes of a received frame (zero-extended: MAVLink 2 trims trailing zeros)."""
+    buf = msg.get_msgbuf()
+    header = 10 if buf[0] == mavlink.PROTOCOL_MARKER_V2 else 6
+    return bytes(buf[header : header + n]).ljust(n, b"\0")
+
+
+def finite_within(limit: float, *values: float) -> bool:
+    isfinite = math.isfinite
+    return all(isfinite(v) and -limit <= v <= limit for v in values)
+
+
+def _attitude_ok(msg) -> bool:
+    return finite_within(ANGLE_LIMIT_RAD, msg.roll, msg.pitch, msg.yaw) and finite_within(
+        RATE_LIMIT_RAD_S, msg.rollspeed, msg.pitchspeed, msg.yawspeed
+    )
+
+
+def _attitude_quaternion_ok(msg) -> bool:
+    q = (msg.q1, msg.q2, msg.q3, msg.q4)
+    if not finite_within(2.0, *q) or not finite_within(RATE_LIMIT_RAD_S, msg.rollspeed, msg.pitchspeed,
+                                                         msg.yawspeed):
+        return False
+    return abs(math.sqrt(sum(v * v for v in q)) - 1.0) <= UNIT_QUATERNION_TOLERANCE
+
+
+def _local_position_ok(msg) -> bool:
+    return finite_within(POSITION_LIMIT_M, msg.x, msg.y, msg.z) and finite_within(
+        VELOCITY_LIMIT_M_S, msg.vx, msg.vy, msg.vz
+    )
+
+
+VALUE_CHECKS: dict[int, Callable[[object], bool]] = {
+    mavlink.MAVLINK_MSG_ID_ATTITUDE: _attitude_ok,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion_ok,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position_ok,
+}
+"""Telemetry the loop reads, validated before it reaches the snapshot (module docstring)."""
