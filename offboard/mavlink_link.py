@@ -71,7 +71,6 @@ from interfaces import mavlink_signing
 from interfaces.mavlink import mavlink, mavutil
 from offboard import autopilot_flavour as af
 from offboard.link_transport import StreamTransport, UdpTransport
-from offboard.message_rates import MessageRate, MessageRates
 from offboard.link_types import (
     ANGLE_LIMIT_RAD,
     POSITION_LIMIT_M,
@@ -101,6 +100,7 @@ from offboard.link_types import (
     VehicleConfigError,
     payload_head,
 )
+from offboard.message_rates import MessageRate, MessageRates
 
 __all__ = [
     "ANGLE_LIMIT_RAD",
