@@ -28,7 +28,8 @@ naming the full key, e.g. ``failsafe.mocap_timeout_s must be a finite number > 0
 Sections and the module that owns each concept: ``estimator`` (``offboard.estimator.EstimatorConfig``),
 ``attitude`` (the torque -> attitude conversion and tilt limit), ``thrust`` (``offboard.thrust``), ``lateral``
 (``offboard.longitudinal.LateralGains``), ``failsafe`` (``offboard.failsafe.FailsafeConfig``), ``mission``
-(``offboard.missions.MissionConfig``), ``sequence`` (``offboard.flight_state.FsmConfig``), ``log``
+(``offboard.missions.MissionConfig``), ``sequence`` (``offboard.flight_state.FsmConfig``), ``landing``
+(``offboard.landing.LandingConfig``), ``log``
 (``offboard.flight_log``), ``mavlink`` and ``zenoh`` (the links).
 """
 
@@ -47,6 +48,7 @@ from interfaces.pose_wire import pose_key
 from offboard.estimator import EstimatorConfig
 from offboard.failsafe import FailsafeConfig
 from offboard.flight_state import FsmConfig
+from offboard.landing import LandingConfig
 from offboard.longitudinal import LateralGains
 from offboard.missions import MissionConfig
 
@@ -252,6 +254,7 @@ class OffboardConfig:
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
     mission: MissionConfig = field(default_factory=MissionConfig)
     sequence: FsmConfig = field(default_factory=FsmConfig)
+    landing: LandingConfig = field(default_factory=LandingConfig)
     log: LogConfig = field(default_factory=LogConfig)
 
     def __post_init__(self) -> None:

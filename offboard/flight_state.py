@@ -8,13 +8,21 @@ Sequence (issue 4, DESIGN.md "MAVLink")::
     ENTER_OFFBOARD  the loop sends DO_SET_MODE OFFBOARD / GUIDED_NOGPS; mode reported  -> TAKEOFF
     TAKEOFF         the law flies the takeoff profile to the mission start; arrived    -> MISSION
     MISSION         the law flies the mission (mission time from 0); mission over      -> LAND
-    LAND            the law flies the land profile; vehicle reports landed             -> DISARM
-    DISARM          the loop sends disarm (idle setpoints meanwhile); disarmed          -> DONE
+    LAND            the law flies the land profile; touched down (or reported landed) -> SPOOL_DOWN
+    SPOOL_DOWN      level, thrust ramped to 0 over spool_down_s; autopilot reports
+                    landed (or landed_wait_s more passed)                              -> DISARM
+    DISARM          the loop sends disarm (idle setpoints meanwhile; refused: the
+                    autopilot's LAND, then a forced disarm on the ground); disarmed     -> DONE
 
 Off the happy path:
 
-- Abort (SIGINT, keypress): before takeoff -> ABORTED (or DISARM if already armed); in TAKEOFF/MISSION -> LAND
-  (our own controlled landing); a second abort during LAND -> FAILSAFE_LAND (the autopilot's LAND mode).
+- Abort (a keypress, ``abort_requested``): before takeoff -> ABORTED (or DISARM if already armed); in
+  TAKEOFF/MISSION -> LAND (our own controlled landing); a second abort during LAND -> FAILSAFE_LAND (the
+  autopilot's LAND mode).
+- Stop (SIGINT/SIGTERM, ``stop_requested``): the program must end within seconds in every state. Not armed ->
+  ABORTED; in PILOT_OVERRIDE / FAILSAFE_LAND (someone else flies) -> DONE; otherwise -> STOPPING, where the loop
+  asks the autopilot for its LAND (airborne) or disarms (on the ground) and ends (DONE) once the command is answered
+  or after ``stop_timeout_s``; a second stop -> DONE at once.
 - A failsafe (``FlightInputs.failsafes``, from ``offboard.failsafe``) in TAKEOFF/MISSION/LAND -> FAILSAFE_LAND:
   the loop asks the autopilot for its LAND mode, falling back to a level descending setpoint stream. Before takeoff
   lost inputs go back to WAIT_INPUTS (not armed) or to DISARM (armed).
@@ -48,6 +56,8 @@ class FlightState(enum.Enum):
     FAILSAFE_LAND = "failsafe_land"
     PILOT_OVERRIDE = "pilot_override"
     ABORTED = "aborted"
+    SPOOL_DOWN = "spool_down"
+    STOPPING = "stopping"
 
     @property
     def terminal(self) -> bool:
@@ -71,9 +81,10 @@ class FlightState(enum.Enum):
 
 _LAW_STATES = frozenset({FlightState.TAKEOFF, FlightState.MISSION, FlightState.LAND})
 _SETPOINT_STATES = frozenset({FlightState.STREAM_IDLE, FlightState.ARMING, FlightState.ENTER_OFFBOARD,
-                              FlightState.TAKEOFF, FlightState.MISSION, FlightState.LAND, FlightState.DISARM,
-                              FlightState.FAILSAFE_LAND})
+                              FlightState.TAKEOFF, FlightState.MISSION, FlightState.LAND, FlightState.SPOOL_DOWN,
+                              FlightState.DISARM, FlightState.FAILSAFE_LAND, FlightState.STOPPING})
 _PREFLIGHT = frozenset({FlightState.STREAM_IDLE, FlightState.ARMING, FlightState.ENTER_OFFBOARD})
+_WHO_FLIES = {FlightState.PILOT_OVERRIDE: "pilot", FlightState.FAILSAFE_LAND: "autopilot's LAND"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,6 +100,8 @@ class FlightInputs:
     ``vehicle_rebooted``: the vehicle's ``time_boot_ms`` restarted during this run (sticky).
     ``streams_ok``: every required telemetry stream arrives at its minimum rate (``offboard.stream_requests``);
     ``streams_missing``: what is missing and how to fix it, for the time-out message.
+    ``stop_requested``: SIGINT/SIGTERM since the last tick; ``stop_done``: STOPPING's command was answered.
+    ``touchdown``: the mocap says the vehicle rests on the ground (``offboard.landing``).
     """
 
     heartbeat_ok: bool = False
@@ -107,6 +120,9 @@ class FlightInputs:
     offboard_rejected: bool = False
     streams_ok: bool = True
     streams_missing: str = ""
+    stop_requested: bool = False
+    stop_done: bool = False
+    touchdown: bool = False
 
     @property
     def inputs_ok(self) -> bool:
@@ -131,8 +147,11 @@ class FsmConfig:
     ``min_idle_stream_s``: idle streaming before arming (PX4 refuses OFFBOARD without >= 1 s of setpoints).
     ``wait_inputs_timeout_s``: give up waiting for inputs (ABORTED). ``arm_timeout_s``, ``offboard_timeout_s``:
     command not confirmed (ABORTED / DISARM). ``takeoff_timeout_s``: not at the mission start (LAND).
-    ``land_timeout_s``: not landed (FAILSAFE_LAND). ``disarm_timeout_s``: disarm not confirmed (DONE, with a
-    warning reason: the vehicle's own auto-disarm then takes over).
+    ``land_timeout_s``: not landed (FAILSAFE_LAND). ``spool_down_s``: thrust ramp to 0 after touchdown;
+    ``landed_wait_s``: after the ramp, how long to wait for the autopilot's landed report before disarming anyway.
+    ``disarm_timeout_s``: disarm not confirmed (DONE, with a warning reason: the vehicle's own auto-disarm then
+    takes over). ``failsafe_land_timeout_s``: the autopilot's LAND not finished (DONE: it keeps control).
+    ``stop_timeout_s``: STOPPING's command not answered (DONE).
     """
 
     min_idle_stream_s: float = 1.0
@@ -141,12 +160,16 @@ class FsmConfig:
     offboard_timeout_s: float | None = 5.0
     takeoff_timeout_s: float | None = 60.0
     land_timeout_s: float | None = 60.0
+    spool_down_s: float = 1.0
+    landed_wait_s: float = 3.0
     disarm_timeout_s: float | None = 10.0
+    failsafe_land_timeout_s: float | None = 60.0
+    stop_timeout_s: float = 3.0
 
     def __post_init__(self) -> None:
         for name in self.__dataclass_fields__:
             v = getattr(self, name)
-            if v is None and name != "min_idle_stream_s":
+            if v is None and name in _OPTIONAL_TIMEOUTS:
                 continue
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
                 raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
@@ -154,6 +177,8 @@ class FsmConfig:
             raise ValueError(f"min_idle_stream_s must be >= 1.0 (PX4 needs >= 1 s), got {self.min_idle_stream_s}")
 
 
+_OPTIONAL_TIMEOUTS = frozenset({"wait_inputs_timeout_s", "arm_timeout_s", "offboard_timeout_s", "takeoff_timeout_s",
+                                "land_timeout_s", "disarm_timeout_s", "failsafe_land_timeout_s"})
 _DEFAULT_FSM = FsmConfig()
 
 
@@ -175,6 +200,25 @@ def transition(state: FlightState, inputs: FlightInputs, t: float, *, entered_t:
         return _timed_out(limit, t, entered_t)
 
     if state.terminal:
+        return stay
+
+    if i.stop_requested:
+        if state is S.STOPPING:
+            return S.DONE, "second stop request: exiting now"
+        if state is S.WAIT_INPUTS or (state in _PREFLIGHT and not i.armed):
+            return S.ABORTED, "stop requested"
+        if state in (S.PILOT_OVERRIDE, S.FAILSAFE_LAND):
+            return S.DONE, f"stop requested during {state.value}: the {_WHO_FLIES[state]} keeps control"
+        if not i.armed:
+            return S.DONE, "stop requested (vehicle disarmed)"
+        return S.STOPPING, f"stop requested during {state.value}"
+    if state is S.STOPPING:
+        if i.stop_done:
+            return S.DONE, "stop: command answered"
+        if not i.armed:
+            return S.DONE, "stop: vehicle disarmed"
+        if timed_out(config.stop_timeout_s):
+            return S.DONE, f"stop: no answer after {config.stop_timeout_s} s"
         return stay
 
     if state is S.WAIT_INPUTS:
@@ -233,8 +277,8 @@ def transition(state: FlightState, inputs: FlightInputs, t: float, *, entered_t:
         if i.failsafes:
             return S.FAILSAFE_LAND, "failsafe: " + ", ".join(i.failsafes)
         if state is S.LAND:
-            if i.landed:
-                return S.DISARM, "landed"
+            if i.landed or i.touchdown:
+                return S.SPOOL_DOWN, "touched down: thrust to idle" if i.touchdown else "landed: thrust to idle"
             if i.abort_requested:
                 return S.FAILSAFE_LAND, "second abort during landing: autopilot LAND"
             if timed_out(config.land_timeout_s):
@@ -252,11 +296,28 @@ def transition(state: FlightState, inputs: FlightInputs, t: float, *, entered_t:
             return S.LAND, "mission complete: landing"
         return stay
 
+    if state is S.SPOOL_DOWN:
+        if i.vehicle_rebooted:
+            return S.DONE, "vehicle rebooted during spool_down: stop commanding"
+        if not i.armed:
+            return S.DONE, "vehicle disarmed itself on the ground"
+        if not i.in_offboard:
+            return S.PILOT_OVERRIDE, "vehicle left offboard during spool_down (pilot took over): stop commanding"
+        if i.landed and timed_out(config.spool_down_s):
+            return S.DISARM, "landed (the autopilot reports on ground)"
+        if timed_out(config.spool_down_s + config.landed_wait_s):
+            return S.DISARM, f"thrust idle for {config.landed_wait_s} s and the autopilot does not report landed: " \
+                             "disarming"
+        return stay
+
     if state is S.FAILSAFE_LAND:
         if not i.armed:
             return S.DONE, "disarmed after failsafe landing"
         if i.landed:
             return S.DISARM, "landed after failsafe"
+        if timed_out(config.failsafe_land_timeout_s):
+            return S.DONE, f"autopilot LAND not finished after {config.failsafe_land_timeout_s} s: stop; the " \
+                           "autopilot keeps control"
         return stay
 
     if state is S.DISARM:
@@ -273,6 +334,31 @@ def transition(state: FlightState, inputs: FlightInputs, t: float, *, entered_t:
         return stay
 
     raise AssertionError(f"unhandled state {state}")  # pragma: no cover
+
+
+OUTCOMES = ("completed", "failsafe", "crash", "pilot_override", "aborted", "vehicle_lost")
+
+
+def flight_outcome(*, final_state: FlightState | str, mission_completed: bool, failsafes: tuple[str, ...] | list[str],
+                   pilot_override: bool, vehicle_lost: bool = False) -> str:
+    """The one-word outcome of a flight (``pvtol fly --json``, ``pvtol report``), from what happened.
+
+    In order: ``vehicle_lost``; ``crash`` (a ``crash`` failsafe); ``pilot_override``; ``failsafe`` (any other
+    failsafe that lands); ``completed`` (the mission ran to its end and the loop finished, however the vehicle got
+    back on the ground: that is ``FlightResult.landing``); otherwise ``aborted``.
+    """
+    final = final_state.value if isinstance(final_state, FlightState) else str(final_state)
+    if vehicle_lost:
+        return "vehicle_lost"
+    if "crash" in failsafes:
+        return "crash"
+    if pilot_override:
+        return "pilot_override"
+    if any(name not in ("crash", "offboard_lost") for name in failsafes):
+        return "failsafe"
+    if mission_completed and final == FlightState.DONE.value:
+        return "completed"
+    return "aborted"
 
 
 @dataclass(frozen=True, slots=True)

@@ -27,7 +27,8 @@ SWITCH_INTERVAL_S = 0.0005
 
 
 def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | Path | None = None,
-        abort_requested: Callable[[], bool] = lambda: False, on_status: Callable[[dict], None] | None = None,
+        abort_requested: Callable[[], bool] = lambda: False, stop_requested: Callable[[], bool] = lambda: False,
+        on_status: Callable[[dict], None] | None = None,
         on_ready: Callable[[], None] | None = None, max_duration_s: float | None = None,
         zenoh_config_file: str | None = None) -> FlightResult:
     """Fly ``cfg`` (see ``offboard.config``) and return the result; the flight log is at ``result.log_path``."""
@@ -59,7 +60,8 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
         else:
             ticker = RealtimeTicker(cfg.rate_hz, cfg.dt_min_s, cfg.dt_max_s)
         loop = OffboardLoop(cfg, link=link, mocap=mocap, ticker=ticker, mission=mission, log=log,
-                            abort_requested=abort_requested, on_status=on_status, max_duration_s=max_duration_s)
+                            abort_requested=abort_requested, stop_requested=stop_requested, on_status=on_status,
+                            max_duration_s=max_duration_s)
         if on_ready is not None:
             on_ready()
         result = loop.run()

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 from controllers.registry import get as get_law
 from controllers.types import Command, PlanarState, Reference
+from interfaces.frames import euler_from_quat
 from offboard.command_pipeline import CommandPipeline
 from offboard.command_runner import CommandRunner, Job
 from offboard.config import OffboardConfig
@@ -28,7 +29,8 @@ from offboard.failsafe import (
     fallback_descent_setpoint,
     land_failsafe_names,
 )
-from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine
+from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine, flight_outcome
+from offboard.landing import GroundReference, TouchdownDetector, spool_down_setpoint
 from offboard.missions import Mission, land_profile, takeoff_profile
 from offboard.setpoint import AttitudeSetpoint
 from offboard.stream_requests import StreamRequests, required_streams
@@ -39,6 +41,9 @@ AIRBORNE_M = 0.3
 GROUND_M = 0.05
 S = FlightState
 _REQUEST_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE})
+_GROUND_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE, S.ARMING})
+"""States in which a disarmed vehicle's mocap altitude is the ground reference."""
+_AIRBORNE = frozenset({S.TAKEOFF, S.MISSION, S.LAND})
 """States in which missing streams are (re-)requested: before arming, where a command job delays nothing."""
 
 
@@ -90,6 +95,10 @@ class FlightResult:
     mission_completed: bool
     log_path: str | None = None
     counters: dict = field(default_factory=dict)
+    landing: str | None = None
+    """How the flight ended on the ground: ``disarmed`` (our disarm), ``auto_disarm`` (the vehicle disarmed itself),
+    ``autopilot_land`` (the autopilot's LAND finished it), ``forced_disarm``, ``not_disarmed`` (still armed when
+    the loop ended) or ``None`` (never armed)."""
 
 
 class OffboardLoop:
@@ -100,11 +109,17 @@ class OffboardLoop:
 
     def __init__(self, cfg: OffboardConfig, *, link, mocap, ticker, mission: Mission, log=None,
                  wire_clock_ns: Callable[[], int] = time.time_ns, abort_requested: Callable[[], bool] = lambda: False,
+                 stop_requested: Callable[[], bool] = lambda: False,
                  on_status: Callable[[dict], None] | None = None, max_duration_s: float | None = None) -> None:
         self.cfg = cfg
         self.link, self.mocap, self.ticker, self.mission, self.log = link, mocap, ticker, mission, log
         self.wire_clock_ns = wire_clock_ns
         self.abort_requested = abort_requested
+        self.stop_requested = stop_requested
+        self._abort_edges = RequestEdges(abort_requested)
+        self._stop_edges = RequestEdges(stop_requested)
+        self.ground = GroundReference()
+        self.touchdown = TouchdownDetector(cfg.landing)
         self.on_status = on_status
         self.lockstep = cfg.lockstep
         self.law = get_law(cfg.controller)
@@ -147,13 +162,16 @@ class OffboardLoop:
         self._t_phase0 = 0.0
         self._mission_done_flag = False
         self._fallback_stream = False
-        self._outcome_failsafe = False
         self._pilot_override = False
         self._vehicle_lost = False
         self._vehicle_reboots = 0
         self._aborted_reason: str | None = None
         self._last_status = -1.0
         self._prev_failsafe_names: tuple[str, ...] = ()
+        self._was_armed = False
+        self._last_sp: AttitudeSetpoint | None = None
+        self._spool = (0.0, 0.0)  # (thrust, yaw) when SPOOL_DOWN began
+        self._disarm_steps: set[str] = set()
 
     # ------------------------------------------------------------------------------------------------ run
     def run(self) -> FlightResult:
@@ -184,20 +202,23 @@ class OffboardLoop:
 
     def _result(self) -> FlightResult:
         state = self.fsm.state if self.fsm is not None else S.WAIT_INPUTS
-        if self._vehicle_lost:
-            outcome = "vehicle_lost"
-        elif self._crashed:
-            outcome = "crash"
-        elif self._pilot_override:
-            outcome = "pilot_override"
-        elif self._outcome_failsafe:
-            outcome = "failsafe"
-        elif state is S.DONE and self._mission_done_flag:
-            outcome = "completed"
-        else:
-            outcome = "aborted"
+        outcome = flight_outcome(final_state=state, mission_completed=self._mission_done_flag,
+                                 failsafes=[f["kind"] for f in self.failsafes_seen],
+                                 pilot_override=self._pilot_override, vehicle_lost=self._vehicle_lost)
         return FlightResult(outcome, state.value, self.failsafes_seen, self.events, self.stats, self.trace,
-                            self._mission_done_flag, counters=self._counters())
+                            self._mission_done_flag, counters=self._counters(), landing=self._landing_outcome())
+
+    def _landing_outcome(self) -> str | None:
+        if not self._was_armed:
+            return None
+        if self._last_armed:
+            return "not_disarmed"
+        for step in ("forced_disarm", "autopilot_land"):
+            if step in self._disarm_steps:
+                return step
+        return "disarmed" if "disarmed" in self._disarm_steps else "auto_disarm"
+
+    _last_armed = False
 
     def _counters(self) -> dict:
         c = {"mocap_rejects": dict(self.mocap.rejects), "thrust_clamps": self.stats.thrust_clamps,
@@ -235,6 +256,12 @@ class OffboardLoop:
         self._maybe_prepare(t, snap)
         if self.fsm.state in _REQUEST_STATES:
             self.streams.update(t, snap.connected, self._measure_stream, self._request_stream, self.runner.submit)
+        self._last_armed = snap.armed
+        self._was_armed = self._was_armed or snap.armed
+        if est is not None and not snap.armed and self.fsm.state in _GROUND_STATES:
+            self.ground.observe(est.state.z)
+        if self.fsm.state is S.DISARM:
+            self._disarm_fallbacks(t, snap, est)
 
         state = self.fsm.state
         flying = state.runs_law
@@ -258,7 +285,7 @@ class OffboardLoop:
             self._event(t, tr.as_event())
             if tr.old is S.MISSION and tr.new is S.LAND and inputs.mission_done:
                 self._mission_done_flag = True
-            self._on_enter(tr.new, t, snap, est)
+            self._on_enter(tr.new, t, snap, est, tr.old)
         state = self.fsm.state
 
         sp, cmd, ref, t_phase, thrust_clamped = self._setpoint(state, t, tick.dt, snap, est)
@@ -267,6 +294,7 @@ class OffboardLoop:
             try:
                 sent_ns = self.link.send_setpoint(sp, time_boot_ms=tick.answer_ms)
                 self._last_answer = (sp, tick.answer_ms)
+                self._last_sp = sp
                 self.stats.sent += 1
                 if self._stream_since is None:
                     self._stream_since = t
@@ -359,7 +387,7 @@ class OffboardLoop:
         MISSION, an altitude under ``GROUND_M`` or a landed report is a crash (outcome ``crash``)."""
         if est is None:
             return None
-        z = est.state.z
+        z = est.state.z - self.ground.z
         if z > AIRBORNE_M:
             self._airborne = True
         if not self._airborne or state not in (S.TAKEOFF, S.MISSION):
@@ -399,13 +427,17 @@ class OffboardLoop:
             takeoff_done = self._profile.is_settled(t - self._t_phase0, est.state.x, est.state.z,
                                                     self.cfg.mission.takeoff_tolerance_m)
         mission_done = self.fsm.state is S.MISSION and t - self._t_phase0 >= self.mission.duration_s
-        abort = self._abort_edge() or self._aborted_reason is not None
+        abort = self._abort_edges() or self._aborted_reason is not None
+        touchdown = False
+        if self.fsm.state is S.LAND and est is not None:
+            touchdown = self.touchdown.update(t, est.state.z - self.ground.z, est.state.zdot)
         streams_ok, streams_missing = True, ""
         if self.fsm.state is S.WAIT_INPUTS and not self.streams.ok(self._measure_stream):
             streams_ok = False
             streams_missing = "; ".join(self.streams.problems(self._measure_stream, snap.flavour))
         return FlightInputs(
-            streams_ok=streams_ok, streams_missing=streams_missing,
+            streams_ok=streams_ok, streams_missing=streams_missing, stop_requested=self._stop_edges(),
+            stop_done=self._job_finished("stop"), touchdown=touchdown,
             heartbeat_ok=self._fresh(self._t_heartbeat, t, fs.heartbeat_timeout_s) and self._prep_ok,
             mocap_fresh=self._fresh(self._t_mocap, t, fs.mocap_timeout_s) and est is not None,
             attitude_fresh=self._fresh(self._t_att, t, fs.attitude_timeout_s),
@@ -426,26 +458,42 @@ class OffboardLoop:
             except Exception:  # noqa: BLE001 - the next resend or the vehicle's own timeout takes over
                 self.stats.send_errors += 1
 
-    def _abort_edge(self) -> bool:
-        """A new abort request since the last tick (SIGINT, keypress): the state machine acts on each request once,
-        so a second Ctrl-C during our landing escalates to the autopilot's LAND. A callable with a ``count``
-        attribute (the CLI's flag) counts requests; a plain boolean callable gives one request per rising edge."""
-        count = getattr(self.abort_requested, "count", None)
-        if count is None:
-            now = bool(self.abort_requested())
-            edge = now and not self._abort_prev
-            self._abort_prev = now
-            return edge
-        edge = count > self._abort_count
-        self._abort_count = count
-        return edge
-
-    _abort_prev = False
-    _abort_count = 0
-
     def _job_failed(self, name: str) -> bool:
         job = self._jobs.get(name)
         return job is not None and job.done and not job.ok
+
+    def _job_finished(self, name: str) -> bool:
+        job = self._jobs.get(name)
+        return job is not None and job.done
+
+    def _disarm_fallbacks(self, t: float, snap, est: PlanarEstimate | None) -> None:
+        """DISARM: a refused disarm hands the vehicle to the autopilot's LAND (ArduCopter refuses a MAVLink disarm
+        until its land detector fires, ``AP_Arming_Copter::disarm``; LAND on the ground fires it and disarms); after
+        ``landing.force_disarm_after_s`` still armed but resting on the ground (mocap): a forced disarm."""
+        if not snap.armed:
+            if "autopilot_land" not in self._disarm_steps and "forced_disarm" not in self._disarm_steps \
+                    and self._job_ok("disarm"):
+                self._disarm_steps.add("disarmed")
+            return
+        kw = {"timeout_s": self.cfg.mavlink.command_timeout_s, "retries": self.cfg.mavlink.command_retries}
+        if self._job_failed("disarm") and "autopilot_land" not in self._disarm_steps:
+            self._disarm_steps.add("autopilot_land")
+            self._event(t, {"type": "landing", "step": "autopilot_land",
+                            "reason": "disarm refused: the autopilot's LAND finishes the landing"})
+            self._submit("handover", lambda: self.link.land(**kw))
+        c = self.cfg.landing
+        resting = est is not None and self.touchdown.resting(est.state.z - self.ground.z, est.state.zdot)
+        if (c.force_disarm_on_ground and resting and "forced_disarm" not in self._disarm_steps
+                and self.fsm.time_in_state(t) >= c.force_disarm_after_s):
+            self._disarm_steps.add("forced_disarm")
+            self._event(t, {"type": "landing", "step": "forced_disarm",
+                            "reason": f"still armed {c.force_disarm_after_s} s after touchdown, resting on the "
+                                      "ground (mocap): forced disarm"})
+            self._submit("force_disarm", lambda: self.link.disarm(force=True, **kw))
+
+    def _job_ok(self, name: str) -> bool:
+        job = self._jobs.get(name)
+        return job is not None and job.ok
 
     # ------------------------------------------------------------------------------------------------ sequence
     def _maybe_prepare(self, t: float, snap) -> None:
@@ -478,7 +526,10 @@ class OffboardLoop:
     def _submit(self, name: str, fn) -> None:
         self._jobs[name] = self.runner.submit(name, fn)
 
-    def _on_enter(self, new: FlightState, t: float, snap, est: PlanarEstimate | None) -> None:
+    _stop_airborne = False
+
+    def _on_enter(self, new: FlightState, t: float, snap, est: PlanarEstimate | None,
+                  tr_old: FlightState | None = None) -> None:
         kw = {"timeout_s": self.cfg.mavlink.command_timeout_s, "retries": self.cfg.mavlink.command_retries}
         if new is S.ARMING:
             self._submit("arm", lambda: self.link.arm(**kw))
@@ -494,16 +545,29 @@ class OffboardLoop:
                     self._profile = takeoff_profile((x, z), self.mission.start_position,
                                                     self.cfg.mission.takeoff_speed_mps, self.cfg.mission.ramp_s)
                 elif new is S.LAND:
-                    self._profile = land_profile((x, z), self.cfg.mission.land_speed_mps,
+                    self.touchdown.reset()
+                    self._profile = land_profile((x, z), self.cfg.mission.land_speed_mps, z_ground=self.ground.z,
+                                                 below_ground_m=self.cfg.landing.below_ground_m,
                                                  ramp_s=self.cfg.mission.ramp_s)
             if new is S.MISSION:
                 self._profile = None
+        elif new is S.SPOOL_DOWN:
+            last = self._last_sp
+            thrust = last.thrust if last is not None else 0.0
+            yaw = self.cfg.psi_line if last is None else euler_from_quat(last.q_frd_ned)[2]
+            self._spool = (thrust, yaw)
         elif new is S.DISARM:
             if snap.armed:
                 self._submit("disarm", lambda: self.link.disarm(**kw))
         elif new is S.FAILSAFE_LAND:
-            self._outcome_failsafe = True
+            self._disarm_steps.add("autopilot_land")
             self._submit("land", lambda: self.link.land(**kw))
+        elif new is S.STOPPING:
+            if tr_old in _AIRBORNE:
+                self._stop_airborne = True
+                self._submit("stop", lambda: self.link.land(**kw))
+            else:
+                self._submit("stop", lambda: self.link.disarm(**kw))
         elif new is S.PILOT_OVERRIDE:
             self._pilot_override = True
 
@@ -524,6 +588,15 @@ class OffboardLoop:
                 return sp, None, None, None, False
             # LAND accepted (or pending): the autopilot flies; lockstep still answers its sync.
             return (AttitudeSetpoint.idle(yaw) if self.lockstep else None), None, None, None, False
+        if state is S.SPOOL_DOWN:
+            thrust0, yaw0 = self._spool
+            sp = spool_down_setpoint(thrust0, self.fsm.time_in_state(t), self.cfg.sequence.spool_down_s, yaw0)
+            return sp, None, None, None, False
+        if state is S.STOPPING and self._stop_airborne and self.hover_thrust is not None:
+            # Until the autopilot's LAND takes over: level and descending (its own LAND then ignores us).
+            zdot = est.state.zdot if est is not None and self._fresh(self._t_mocap, t, 0.5) else None
+            sp = fallback_descent_setpoint(self.hover_thrust, yaw, self.cfg.failsafe.fallback_thrust_ratio, zdot)
+            return sp, None, None, None, False
         if state.runs_law and est is not None and self.pipeline is not None:
             return self._law_setpoint(state, t, dt, est)
         if state.sends_setpoints or self.lockstep:
@@ -621,3 +694,25 @@ def _ref_dict(r: Reference) -> dict:
 
 def _cmd_dict(c: Command) -> dict:
     return {"u1": c.u1, "u2": c.u2, "theta_d": c.theta_d, "thetadot_d": c.thetadot_d}
+
+
+class RequestEdges:
+    """New requests since the last call of a request flag: the CLI's flags count requests (``count``), so the state
+    machine acts on each one once (a second Ctrl-C escalates); a plain boolean callable gives one request per rising
+    edge."""
+
+    def __init__(self, flag: Callable[[], bool]) -> None:
+        self.flag = flag
+        self._prev = False
+        self._count = 0
+
+    def __call__(self) -> bool:
+        count = getattr(self.flag, "count", None)
+        if count is None:
+            now = bool(self.flag())
+            edge = now and not self._prev
+            self._prev = now
+            return edge
+        edge = count > self._count
+        self._count = count
+        return edge

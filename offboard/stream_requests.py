@@ -14,8 +14,9 @@ The streams (``required_streams``):
   failsafe; in lockstep it is the sync message.
 - EXTENDED_SYS_STATE at 10 Hz (at least 1 Hz): the landed state that ends the landing and detects a crash.
 
-In lockstep the vehicle's clock stands still while it waits for us, so wall-clock rates mean nothing: a stream counts
-as present once it has arrived.
+In lockstep the vehicle's clock stands still while it waits for us, so wall-clock rates mean nothing, and the sync
+itself is an ATTITUDE: the streams are requested at the first tick (inline, answered before the vehicle moves on) and
+gate nothing, so that a datagram the vehicle sent before our socket was bound cannot shift the flight in time.
 """
 
 from __future__ import annotations
@@ -85,7 +86,7 @@ class StreamRequests:
 
     def _satisfied(self, spec: StreamSpec, rate) -> bool:
         if self.lockstep:
-            return rate.count > 0
+            return True
         return rate.rate_hz >= spec.min_rate_hz
 
     def update(self, t: float, connected: bool, measure: Callable, request: Callable, submit: Callable) -> None:

@@ -191,6 +191,7 @@ def summarize(result: FlightResult, *, controller: str, params: str, rate_hz: fl
         "lockstep": lockstep,
         "metrics": metrics,
         "outcome": result.outcome,
+        "landing": result.landing,
         "failsafes": [f.get("kind", f.get("name")) for f in result.failsafes],
         "loop": {
             "rate_hz": rate_hz,

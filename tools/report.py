@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from offboard.flight_log import CONFIG_TOPIC, EVENT_TOPIC, TICK_TOPIC
+from offboard.flight_state import flight_outcome
 from tools.metrics import scenario_metrics
 from tools.offline_replay import iter_log_messages
 from tools.plots import FIGURES, write_scenario_figures
@@ -217,15 +218,12 @@ def _outcome(events: Sequence[Mapping], last_state, truncated: bool, offline: Ma
     states = [e for e in events if e.get("type") == "state"]
     final = states[-1].get("to") if states else last_state
     completed = any(e.get("from") == "mission" and "mission complete" in str(e.get("reason", "")) for e in states)
-    failsafes = [e for e in events if e.get("type") == "failsafe"]
-    if final == "done" and completed:
-        outcome = "completed"
-    elif any(e.get("kind") == "crash" for e in failsafes):
-        outcome = "crash"
-    elif final in ("pilot_override", "aborted"):
-        outcome = final
-    elif failsafes or any(e.get("to") == "failsafe_land" for e in states):
-        outcome = "failsafe"
+    if final in ("done", "aborted"):
+        outcome = flight_outcome(
+            final_state=final, mission_completed=completed,
+            failsafes=[str(e.get("kind")) for e in events if e.get("type") == "failsafe"],
+            pilot_override=any(e.get("to") == "pilot_override" for e in states),
+            vehicle_lost=any(e.get("type") == "vehicle_lost" for e in events))
     elif truncated:
         outcome = "truncated"
     else:

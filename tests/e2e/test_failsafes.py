@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -396,39 +397,84 @@ def test_killed_loop_vehicle_lands_on_its_own(tmp_path):
     assert any(t["state"] == "takeoff" or t["state"] == "mission" for t in log.ticks)
 
 
-def test_sigint_aborts_into_a_landing(tmp_path):
-    """SIGINT to `pvtol fly` mid-mission: it lands with its own law, disarms, exits 1 (mission not completed)."""
+def _fly_cli(udp, endpoint, log_path, *extra):
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
+    return subprocess.Popen(
+        [sys.executable, "-m", "tools.cli", "fly", "--controller", "ns", "--json", "--mavlink",
+         f"udpin:127.0.0.1:{udp}", "--zenoh-connect", endpoint, "--log", str(log_path), *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True)
+
+
+def test_sigint_mid_mission_hands_the_vehicle_to_the_autopilot_land_and_exits_within_seconds(tmp_path):
+    """SIGINT to `pvtol fly` mid-mission (issue 10: a flight program must always be stoppable): it asks the
+    autopilot for its LAND, exits within a few seconds (1, mission not completed), and the autopilot lands and
+    disarms by itself."""
     udp, local, gcs_port = free_udp_port(), free_udp_port(), free_tcp_port()
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     settings = merge(vehicle_settings("ardupilot", udp_port=udp, local_port=local, zenoh_listen=endpoint,
                                       lockstep=True), {"mavlink": {"tcp_port": gcs_port}})
-    log_path = tmp_path / "aborted.mcap"
-    env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
+    log_path = tmp_path / "stopped.mcap"
     with vehicle_process(to_toml(settings), tmp_path):
-        fly_proc = subprocess.Popen(
-            [sys.executable, "-m", "tools.cli", "fly", "--controller", "ns", "--lockstep", "--json", "--mavlink",
-             f"udpin:127.0.0.1:{udp}", "--zenoh-connect", endpoint, "--log", str(log_path)],
-            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env, text=True)
+        fly_proc = _fly_cli(udp, endpoint, log_path, "--lockstep")
         g = None
         try:
             time.sleep(1.0)
             g = GroundStation(gcs_port)
             assert g.wait(lambda: g.alt > 0.9 and g.mode == "GUIDED_NOGPS", 60), (g.mode, g.alt)
+            t_sig = time.monotonic()
             fly_proc.send_signal(signal.SIGINT)
-            out, _ = fly_proc.communicate(timeout=60)
+            out, err = fly_proc.communicate(timeout=30)
+            exit_s = time.monotonic() - t_sig
+            assert g.wait(lambda: g.mode == "LAND", 10), g.mode
+            assert g.wait(lambda: not g.armed, 60), (g.mode, g.alt)
+            assert g.alt < 0.1
         finally:
             if fly_proc.poll() is None:
                 fly_proc.kill()
             if g is not None:
                 g.close()
+    assert exit_s < 5.0, (exit_s, err[-500:])
     assert fly_proc.returncode == 1
-    import json
-
     summary = json.loads(out)
     assert summary["outcome"] == "aborted" and summary["final_state"] == "done"
     assert summary["autopilot"] == "ardupilot"  # detected from the heartbeat
     log = read_flight_log(log_path)
-    transitions = [(e["from"], e["to"]) for e in log.events if e["type"] == "state"]
-    assert any(b == "land" and "abort" in e["reason"] for e in log.events if e["type"] == "state"
-               for b in [e["to"]])
-    assert transitions[-2:] == [("land", "disarm"), ("disarm", "done")]
+    transitions = [(e["from"], e["to"], e["reason"]) for e in log.events if e["type"] == "state"]
+    assert transitions[-2][0] in ("takeoff", "mission") and transitions[-2][1] == "stopping"
+    assert "stop requested" in transitions[-2][2]
+    assert transitions[-1][:2] == ("stopping", "done") and "answered" in transitions[-1][2]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["sigint", "sigterm"])
+def test_a_stop_signal_ends_pvtol_fly_at_once_while_it_waits_for_a_vehicle(tmp_path, sig):
+    """No vehicle at all (WAIT_INPUTS, the link never hears anything): one signal ends it at once, exit 1."""
+    fly_proc = _fly_cli(free_udp_port(), f"tcp/127.0.0.1:{free_tcp_port()}", tmp_path / "waiting.mcap")
+    try:
+        time.sleep(2.0)  # imports, log, Zenoh session, link: then the loop waits for inputs
+        t_sig = time.monotonic()
+        fly_proc.send_signal(sig)
+        out, err = fly_proc.communicate(timeout=20)
+        exit_s = time.monotonic() - t_sig
+    finally:
+        if fly_proc.poll() is None:
+            fly_proc.kill()
+    assert exit_s < 3.0, (exit_s, err[-500:])
+    assert fly_proc.returncode == 1
+    summary = json.loads(out)
+    assert summary["outcome"] == "aborted" and summary["final_state"] == "aborted" and summary["landing"] is None
+
+
+def test_the_watchdog_ends_the_program_when_something_outside_the_loop_blocks():
+    """A stop that the loop never sees (blocked elsewhere): the process exits by force, 1.5 s after a second
+    signal, at once after a third (tools/commands/fly.py StopFlag)."""
+    from tools.commands.fly import SECOND_STOP_GRACE_S, StopFlag
+
+    exits = []
+    flag = StopFlag(exit_fn=exits.append)
+    flag.trigger(signal.SIGINT)
+    flag.trigger(signal.SIGINT)
+    time.sleep(SECOND_STOP_GRACE_S + 0.5)
+    assert exits == [128 + signal.SIGINT]  # the second signal's 1.5 s watchdog (the first one's 8 s still runs)
+    flag.trigger(signal.SIGTERM)
+    assert exits[-1] == 128 + signal.SIGTERM and flag.count == 3
+    flag.close()

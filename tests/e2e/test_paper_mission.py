@@ -34,7 +34,8 @@ def test_law_flies_paper_mission(fly, controller, autopilot):
         assert result.stats.thrust_clamps == 0
     # The flight went through the whole sequence, in order.
     order = [e["to"] for e in result.events if e["type"] == "state"]
-    assert order == ["stream_idle", "arming", "enter_offboard", "takeoff", "mission", "land", "disarm", "done"]
+    assert order == ["stream_idle", "arming", "enter_offboard", "takeoff", "mission", "land", "spool_down", "disarm",
+                     "done"]
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot"])  # PX4: test_lb_reaches_every_setpoint_with_time

@@ -36,7 +36,17 @@ def test_happy_path_sequence_with_reasons():
         (_in(), None),
         (_in(mission_done=True), S.LAND),
         (_in(), None),
-        (_in(landed=True), S.DISARM),
+        (_in(touchdown=True), S.SPOOL_DOWN),
+        (_in(touchdown=True), None),  # the thrust ramp (spool_down_s = 1 s) before anything else
+        (_in(touchdown=True, landed=True), None),
+        (_in(touchdown=True, landed=True), None),
+        (_in(touchdown=True, landed=True), None),
+        (_in(touchdown=True, landed=True), None),
+        (_in(touchdown=True, landed=True), None),
+        (_in(touchdown=True, landed=True), None),
+        (_in(touchdown=True, landed=True), None),
+        (_in(touchdown=True, landed=True), None),
+        (_in(touchdown=True, landed=True), S.DISARM),
         (_in(landed=True, armed=False, in_offboard=False), S.DONE),
     ]
     seen = []
@@ -49,7 +59,7 @@ def test_happy_path_sequence_with_reasons():
             seen.append(tr.as_event())
     assert fsm.state is S.DONE and fsm.state.terminal
     assert [e["to"] for e in seen] == ["stream_idle", "arming", "enter_offboard", "takeoff", "mission", "land",
-                                      "disarm", "done"]
+                                      "spool_down", "disarm", "done"]
     assert seen[0]["type"] == "state" and seen[0]["from"] == "wait_inputs"
 
 
@@ -90,6 +100,29 @@ def test_happy_path_sequence_with_reasons():
         (S.PILOT_OVERRIDE, _in(armed=False), S.DONE, "pilot"),
         (S.DISARM, _in(armed=False), S.DONE, "disarmed"),
         (S.DONE, _in(abort_requested=True), S.DONE, ""),
+        # stop (SIGINT/SIGTERM): the program ends within seconds in every state
+        (S.WAIT_INPUTS, FlightInputs(stop_requested=True), S.ABORTED, "stop requested"),
+        (S.STREAM_IDLE, dataclasses.replace(READY, stop_requested=True), S.ABORTED, "stop requested"),
+        (S.ARMING, dataclasses.replace(READY, armed=True, stop_requested=True), S.STOPPING, "stop requested"),
+        (S.TAKEOFF, _in(stop_requested=True), S.STOPPING, "stop requested during takeoff"),
+        (S.MISSION, _in(stop_requested=True), S.STOPPING, "stop requested during mission"),
+        (S.LAND, _in(stop_requested=True), S.STOPPING, "stop requested during land"),
+        (S.SPOOL_DOWN, _in(stop_requested=True), S.STOPPING, "stop"),
+        (S.DISARM, _in(stop_requested=True), S.STOPPING, "stop"),
+        (S.FAILSAFE_LAND, _in(stop_requested=True), S.DONE, "autopilot's LAND keeps control"),
+        (S.PILOT_OVERRIDE, _in(stop_requested=True, in_offboard=False), S.DONE, "pilot keeps control"),
+        (S.STOPPING, _in(stop_requested=True), S.DONE, "second stop"),
+        (S.STOPPING, _in(stop_done=True), S.DONE, "answered"),
+        (S.STOPPING, _in(armed=False), S.DONE, "disarmed"),
+        (S.STOPPING, _in(), S.STOPPING, ""),
+        (S.MISSION, _in(failsafes=("mocap_stale",), stop_requested=True), S.STOPPING, "stop"),
+        # landing end
+        (S.LAND, _in(touchdown=True), S.SPOOL_DOWN, "touched down"),
+        (S.LAND, _in(landed=True), S.SPOOL_DOWN, "landed"),
+        (S.SPOOL_DOWN, _in(armed=False, landed=True), S.DONE, "disarmed itself"),
+        (S.SPOOL_DOWN, _in(in_offboard=False), S.PILOT_OVERRIDE, "pilot"),
+        (S.SPOOL_DOWN, _in(vehicle_rebooted=True), S.DONE, "rebooted"),
+        (S.SPOOL_DOWN, _in(failsafes=("mocap_stale",)), S.SPOOL_DOWN, ""),  # on the ground: finish the spool-down
         (S.ABORTED, READY, S.ABORTED, ""),
     ],
 )
@@ -109,6 +142,7 @@ def test_paths(state, inputs, expected, reason_part):
         (S.TAKEOFF, _in(), "takeoff_timeout_s", S.LAND),
         (S.LAND, _in(), "land_timeout_s", S.FAILSAFE_LAND),
         (S.DISARM, _in(), "disarm_timeout_s", S.DONE),
+        (S.FAILSAFE_LAND, _in(), "failsafe_land_timeout_s", S.DONE),
     ],
 )
 def test_timeouts(state, inputs, timeout_field, expected):
@@ -121,6 +155,23 @@ def test_timeouts(state, inputs, timeout_field, expected):
     assert transition(state, inputs, 1e9)[0] is state
     off = dataclasses.replace(cfg, **{timeout_field: None})
     assert transition(state, inputs, 1e9, entered_t=0.0, config=off)[0] is state
+
+
+def test_spool_down_waits_for_the_ramp_then_for_the_autopilot_landed_report_or_its_wait():
+    cfg = FsmConfig(spool_down_s=1.0, landed_wait_s=3.0)
+    landed = _in(landed=True)
+    assert transition(S.SPOOL_DOWN, landed, 10.99, entered_t=10.0, config=cfg)[0] is S.SPOOL_DOWN  # ramp first
+    assert transition(S.SPOOL_DOWN, landed, 11.0, entered_t=10.0, config=cfg)[0] is S.DISARM
+    assert transition(S.SPOOL_DOWN, _in(), 13.99, entered_t=10.0, config=cfg)[0] is S.SPOOL_DOWN
+    new, reason = transition(S.SPOOL_DOWN, _in(), 14.0, entered_t=10.0, config=cfg)
+    assert new is S.DISARM and "does not report landed" in reason
+
+
+def test_stopping_ends_after_its_timeout_even_without_an_answer():
+    cfg = FsmConfig(stop_timeout_s=3.0)
+    assert transition(S.STOPPING, _in(), 12.99, entered_t=10.0, config=cfg)[0] is S.STOPPING
+    new, reason = transition(S.STOPPING, _in(), 13.0, entered_t=10.0, config=cfg)
+    assert new is S.DONE and "3.0 s" in reason
 
 
 def test_machine_tracks_entry_time_for_timeouts():
@@ -136,6 +187,7 @@ def test_state_properties():
     assert not S.PILOT_OVERRIDE.sends_setpoints and not S.WAIT_INPUTS.sends_setpoints
     assert not S.DONE.sends_setpoints
     assert S.STREAM_IDLE.sends_setpoints and S.DISARM.sends_setpoints and S.FAILSAFE_LAND.sends_setpoints
+    assert S.SPOOL_DOWN.sends_setpoints and S.STOPPING.sends_setpoints and not S.SPOOL_DOWN.runs_law
     assert {s for s in S if s.terminal} == {S.DONE, S.ABORTED}
 
 
@@ -151,6 +203,7 @@ _inputs = st.builds(
     heartbeat_ok=st.booleans(), mocap_fresh=st.booleans(), attitude_fresh=st.booleans(),
     streamed_for_s=st.floats(0, 5), armed=st.booleans(), in_offboard=st.booleans(), landed=st.booleans(),
     takeoff_done=st.booleans(), mission_done=st.booleans(), abort_requested=st.booleans(),
+    stop_requested=st.booleans(), stop_done=st.booleans(), touchdown=st.booleans(),
     failsafes=st.sampled_from([(), ("mocap_stale",)]), arm_rejected=st.booleans(), offboard_rejected=st.booleans(),
 )
 
@@ -162,6 +215,11 @@ def test_invariants(state, inputs, dt):
     assert bool(reason) == (new is not state)
     if new.runs_law and new is not state:
         assert inputs.armed and inputs.in_offboard  # the law only starts in offboard, armed
+    if inputs.stop_requested and not state.terminal:
+        # a stop never leaves the program in a state that waits for more than stop_timeout_s
+        assert new in (S.DONE, S.ABORTED, S.STOPPING)
+        assert new is not S.STOPPING or state is not S.STOPPING
+        return
     if state.runs_law and not inputs.in_offboard:
         # Out of offboard we stop commanding: the pilot has it, or the autopilot disarmed itself on the ground.
         assert new is (S.DONE if (inputs.landed and not inputs.armed) else S.PILOT_OVERRIDE)

@@ -11,7 +11,8 @@ import pytest
 from controllers.types import PlanarState
 from offboard.command_runner import CommandRunner
 from offboard.flight_state import FlightState
-from offboard.loop import OffboardLoop
+from offboard.landing import GroundReference
+from offboard.loop import OffboardLoop, RequestEdges
 from offboard.ticker import LockstepTicker, RealtimeTicker
 
 
@@ -107,10 +108,6 @@ def test_command_runner_inline_and_threaded():
         assert boom.wait(2.0) and not boom.ok and isinstance(boom.error, ZeroDivisionError)
 
 
-def _loop_stub(abort):
-    return SimpleNamespace(abort_requested=abort, _abort_prev=False, _abort_count=0)
-
-
 def test_abort_requests_are_edges():
     class Flag:
         count = 0
@@ -119,17 +116,16 @@ def test_abort_requests_are_edges():
             return self.count > 0
 
     flag = Flag()
-    stub = _loop_stub(flag)
-    edge = OffboardLoop._abort_edge
-    assert not edge(stub)
+    edge = RequestEdges(flag)
+    assert not edge()
     flag.count = 1
-    assert edge(stub) and not edge(stub)  # one Ctrl-C is one request, however many ticks follow
+    assert edge() and not edge()  # one Ctrl-C is one request, however many ticks follow
     flag.count = 2
-    assert edge(stub)  # the second one is a new request (escalates to the autopilot's LAND)
+    assert edge()  # the second one is a new request (escalates)
     level = {"v": False}
-    stub = _loop_stub(lambda: level["v"])
+    edge = RequestEdges(lambda: level["v"])
     level["v"] = True
-    assert edge(stub) and not edge(stub)
+    assert edge() and not edge()
 
 
 def _est(z):
@@ -137,7 +133,7 @@ def _est(z):
 
 
 def test_crash_is_ground_contact_after_being_airborne_outside_landing():
-    stub = SimpleNamespace(_airborne=False, _crashed=False)
+    stub = SimpleNamespace(_airborne=False, _crashed=False, ground=GroundReference())
     snap = SimpleNamespace(landed_state=2)  # in air
     check = OffboardLoop._crash_check
     S = FlightState
@@ -146,8 +142,15 @@ def test_crash_is_ground_contact_after_being_airborne_outside_landing():
     assert check(stub, S.LAND, snap, _est(0.01)) is None  # landing is expected to reach the ground
     crash = check(stub, S.MISSION, snap, _est(0.02))
     assert crash is not None and crash.name == "crash" and stub._crashed
-    stub = SimpleNamespace(_airborne=True, _crashed=False)
+    stub = SimpleNamespace(_airborne=True, _crashed=False, ground=GroundReference())
     assert check(stub, S.MISSION, SimpleNamespace(landed_state=1), _est(0.2)) is not None  # vehicle says landed
+    # a body origin 8 cm above the floor (a real quad on its legs): the ground is where it rested before arming
+    ground = GroundReference()
+    for _ in range(10):
+        ground.observe(0.08)
+    stub = SimpleNamespace(_airborne=False, _crashed=False, ground=ground)
+    assert check(stub, S.TAKEOFF, snap, _est(0.5)) is None and stub._airborne
+    assert check(stub, S.MISSION, snap, _est(0.12)) is not None  # 4 cm above that ground
 
 
 def test_lockstep_ticker_resends_the_last_answer_while_the_vehicle_clock_stands_still():

@@ -110,10 +110,12 @@ def test_a_stream_below_its_minimum_rate_is_reported_as_a_bandwidth_problem():
     assert problem.startswith("ATTITUDE at >= 50 Hz: got 20 Hz") and "baud" in problem
 
 
-def test_lockstep_counts_a_stream_as_present_once_it_has_arrived():
+def test_lockstep_asks_once_at_the_first_tick_and_gates_nothing():
     v = _Vehicle(accept=True)
     req = StreamRequests(required_streams(250.0, 50.0), lockstep=True)
     v.now = 0.0
-    v.rates.arrived(ATT, 0.0)
-    v.rates.arrived(ESS, 0.0)
-    assert req.ok(v.measure)  # one arrival each: in lockstep wall-clock rates mean nothing
+    assert req.ok(v.measure)  # nothing arrived yet: in lockstep the sync is the stream, wall-clock rates mean nothing
+    for k in range(10):
+        v.now = k * 0.004
+        req.update(v.now, True, v.measure, v.request, _submit)
+    assert v.sent == [("ATTITUDE", 250.0), ("EXTENDED_SYS_STATE", 10.0)]  # the loop rate is the sync rate

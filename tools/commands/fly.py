@@ -19,8 +19,11 @@ from controllers.registry import LAWS
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("fly", help="fly a vehicle from mocap over MAVLink (offboard)",
-                              description="Fly the selected law in longitudinal mode. SIGINT, 'q' or space on the "
-                                          "terminal abort into a landing; a second abort asks the autopilot to LAND.")
+                              description="Fly the selected law in longitudinal mode. 'q' or space on the terminal "
+                                          "abort into a landing flown by the law (a second one asks the autopilot to "
+                                          "LAND). SIGINT or SIGTERM stop the program within seconds in every state: "
+                                          "airborne, it asks the autopilot to LAND first (armed on the ground, it "
+                                          "disarms); a second one exits at once.")
     p.add_argument("--mavlink", metavar="CONNSTR", help="pymavlink connection string (default udpin:0.0.0.0:14540)")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--zenoh-connect", metavar="EP", action="append", help="Zenoh endpoint to connect to")
@@ -107,8 +110,15 @@ def _mission_config(spec: str):
     raise ValueError(f"--mission must be 'paper', a .csv trajectory or a .toml mission, got {spec!r}")
 
 
+STOP_GRACE_S = 8.0
+"""After a first SIGINT/SIGTERM the process exits by force if it has not ended within this time (the loop's own
+STOPPING state ends in ``sequence.stop_timeout_s``, 3 s; this covers anything that blocks outside the loop)."""
+SECOND_STOP_GRACE_S = 1.5
+"""After a second one: the loop ends at once; this bounds the closing of the links."""
+
+
 class AbortFlag:
-    """SIGINT/SIGTERM and 'q'/space on a terminal set it; the loop polls it each tick."""
+    """'q'/space on a terminal set it (a landing flown by the law); the loop polls it each tick."""
 
     def __init__(self) -> None:
         self.count = 0
@@ -144,6 +154,42 @@ class AbortFlag:
         self._stop.set()
 
 
+class StopFlag:
+    """SIGINT/SIGTERM: counted requests for the loop's STOPPING state, with a watchdog that ends the process by force
+    if the program does not end by itself (``STOP_GRACE_S`` after the first, ``SECOND_STOP_GRACE_S`` after the
+    second, at once on the third): a flight program must always be stoppable."""
+
+    def __init__(self, exit_fn=os._exit) -> None:
+        self.count = 0
+        self._exit = exit_fn
+        self._timers: list[threading.Timer] = []
+
+    def __call__(self) -> bool:
+        return self.count > 0
+
+    def trigger(self, signum=None, _frame=None) -> None:
+        self.count += 1
+        if self.count >= 3:
+            self._force(signum)
+            return
+        grace = STOP_GRACE_S if self.count == 1 else SECOND_STOP_GRACE_S
+        timer = threading.Timer(grace, self._force, args=(signum,))
+        timer.daemon = True
+        timer.start()
+        self._timers.append(timer)
+
+    def _force(self, signum) -> None:
+        try:
+            sys.stderr.write(f"\npvtol fly: still running {len(self._timers)} stop request(s) later: exiting now\n")
+            sys.stderr.flush()
+        finally:
+            self._exit(128 + int(signum or signal.SIGINT))
+
+    def close(self) -> None:
+        for timer in self._timers:
+            timer.cancel()
+
+
 def status_printer():
     if not sys.stderr.isatty():
         return None
@@ -163,16 +209,17 @@ def handler(args: argparse.Namespace) -> int:
     from offboard.fly import run
 
     cfg = build_config(args)
-    abort = AbortFlag()
-    old = {sig: signal.signal(sig, abort.trigger) for sig in (signal.SIGINT, signal.SIGTERM)}
+    abort, stop = AbortFlag(), StopFlag()
+    old = {sig: signal.signal(sig, stop.trigger) for sig in (signal.SIGINT, signal.SIGTERM)}
     abort.watch_keys()
     try:
-        result = run(cfg, log_path=args.log, abort_requested=abort, on_status=status_printer(),
+        result = run(cfg, log_path=args.log, abort_requested=abort, stop_requested=stop, on_status=status_printer(),
                      zenoh_config_file=args.zenoh_config)
     finally:
         abort.close()
         for sig, h in old.items():
             signal.signal(sig, h)
+        stop.close()
     if sys.stderr.isatty():
         sys.stderr.write("\n")
     if result.counters.get("log_error"):
