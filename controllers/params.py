@@ -8,7 +8,8 @@ with m = 1 kg). The classical laws (LB, NLB, NS) also carry the altitude-loop ga
 Presets ``"sim"`` and ``"exp"`` are the two columns of the paper's Table 1, with the readings of ERRATA.md:
 
 - NLB: Table 1's values (labelled k-bar) are read as k1..k4 of the recursive law Eq. 14.
-- HSC: Table 1's sigma_1..sigma_4 are read as the two sigma *vectors* of Eq. 49 (see ``HSC_SIGMA_READING``).
+- HSC: Table 1's sigma_1..sigma_4 are read as the two sigma *vectors* of Eq. 49 (``"sim"``, ``"exp"``) or as the
+  two bounds of each *axis* (``"sim_axes"``, ``"exp_axes"``); see ``HSC_SIGMA_READINGS``.
 - NS: an extra preset ``"nested"`` satisfies the nesting conditions of Eqs. 19-24, which Table 1's bounds violate.
 
 Constructing with a bad value raises ``ValueError`` naming the field; ``dataclasses.replace`` re-runs the checks.
@@ -191,10 +192,18 @@ NS_PRESETS: Mapping[str, NSParams] = MappingProxyType(
 # --------------------------------------------------------------------------------------------------------------------
 # Hyperbolic saturation controller (Sec. 3.4)
 
-HSC_SIGMA_READING = "vectors"
-"""How Table 1's sigma_1..sigma_4 map onto Eq. 49 (ERRATA.md; the paper does not say). ``"vectors"``: Table 1's
-(sigma_1, sigma_2) is the sigma_1 vector of Eq. 49 for the (x, z) axes and (sigma_3, sigma_4) the sigma_2 vector,
-i.e. ``sigma1_x, sigma1_z, sigma2_x, sigma2_z = sigma_1, sigma_2, sigma_3, sigma_4``."""
+HSC_SIGMA_READINGS = ("vectors", "axes")
+"""How Table 1's sigma_1..sigma_4 map onto Eq. 49 (ERRATA.md; the paper does not say), both kept as presets:
+
+- ``"vectors"`` (presets ``"sim"``, ``"exp"``): Table 1's (sigma_1, sigma_2) is the sigma_1 vector of Eq. 49 for the
+  (x, z) axes and (sigma_3, sigma_4) the sigma_2 vector: ``sigma1_x, sigma1_z, sigma2_x, sigma2_z = sigma_1,
+  sigma_2, sigma_3, sigma_4``. The vertical position term is then bounded by 0.1 m/s^2 (sim column).
+- ``"axes"`` (presets ``"sim_axes"``, ``"exp_axes"``): (sigma_1, sigma_2) are the x axis's two bounds and
+  (sigma_3, sigma_4) the z axis's, ``(sigma_11, sigma_21, sigma_12, sigma_22)``: ``sigma1_x, sigma2_x, sigma1_z,
+  sigma2_z = sigma_1, sigma_2, sigma_3, sigma_4``. The vertical position term is bounded by 0.5 m/s^2.
+"""
+HSC_SIGMA_READING = HSC_SIGMA_READINGS[0]
+"""The reading of the ``"sim"`` and ``"exp"`` presets."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -262,10 +271,15 @@ class HSCParams:
         a22: float,
         b11: float,
         b22: float,
+        reading: str = HSC_SIGMA_READING,
         **model: float,
     ) -> HSCParams:
-        """Build from Table 1's sigma_1..sigma_4 with the ``HSC_SIGMA_READING`` mapping."""
-        return cls(sigma_1, sigma_2, sigma_3, sigma_4, a11, a22, b11, b22, **model)
+        """Build from Table 1's sigma_1..sigma_4 with one of the ``HSC_SIGMA_READINGS``."""
+        if reading == "vectors":
+            return cls(sigma_1, sigma_2, sigma_3, sigma_4, a11, a22, b11, b22, **model)
+        if reading == "axes":
+            return cls(sigma_1, sigma_3, sigma_2, sigma_4, a11, a22, b11, b22, **model)
+        raise ValueError(f"HSCParams.from_table1 reading must be one of {HSC_SIGMA_READINGS}, got {reading!r}")
 
     @property
     def satisfies_eq58_per_axis(self) -> bool:
@@ -277,5 +291,7 @@ HSC_PRESETS: Mapping[str, HSCParams] = MappingProxyType(
     {
         "sim": HSCParams.from_table1(0.5, 0.1, 0.5, 0.35, a11=5.0, a22=0.9, b11=3.0, b22=0.55),
         "exp": HSCParams.from_table1(0.5, 0.2, 0.5, 0.4, a11=1.0, a22=1.3, b11=0.3, b22=0.6),
+        "sim_axes": HSCParams.from_table1(0.5, 0.1, 0.5, 0.35, a11=5.0, a22=0.9, b11=3.0, b22=0.55, reading="axes"),
+        "exp_axes": HSCParams.from_table1(0.5, 0.2, 0.5, 0.4, a11=1.0, a22=1.3, b11=0.3, b22=0.6, reading="axes"),
     }
 )

@@ -3,17 +3,32 @@ heading hold, the thrust map, and the SET_ATTITUDE_TARGET setpoint.
 
 The offboard loop runs it every tick in TAKEOFF/MISSION/LAND; ``pvtol replay --offline`` runs the same object on a
 logged flight, so both produce the same commands from the same inputs (``tests/tools/test_offline_replay.py``).
+
+Per autopilot (``flavour``), because the real ones differ (issue 10):
+
+- Torque laws (``attitude.torque_setpoint = "auto"``): PX4 gets body rates + thrust (type_mask 128; its rate loop
+  flies them as given); ArduPilot gets the integrated pitch as attitude *with* the pitch rate as feed-forward
+  (type_mask 0): ArduCopter integrates pure rate inputs into its own attitude target with acceleration limits and a
+  slow yaw (``AC_AttitudeControl::input_rate_bf_roll_pitch_yaw``), which fought our roll/yaw hold on the real SITL
+  (yaw rates up to ~900 deg/s commanded, pitch to 56-60 deg), while ``input_quaternion(q, ang_vel)`` takes both.
+- Angle boost: ArduCopter divides SET_ATTITUDE_TARGET thrust by the cosine of its target tilt
+  (``AC_AttitudeControl_Multi::get_throttle_boosted``, ``ATC_ANGLE_BOOST`` = 1 by default), and the laws' force
+  already holds the altitude at any pitch, so with ``angle_boost`` the thrust sent is multiplied by
+  ``cos(roll) cos(pitch)`` of the setpoint (the hover-thrust estimate learns from the thrust before that factor).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 from controllers.registry import get as get_law
 from controllers.types import Command, Reference
 from interfaces.frames import body_rates_from_euler_rates
-from offboard.attitude_interface import TorqueToAttitude
+from offboard import autopilot_flavour as af
+from offboard.assist import AlongLineDisturbance, AttitudeAlignment, TakeoffLaw, TakeoffParams
+from offboard.attitude_interface import PitchReference, TorqueToAttitude, limit_tilt
 from offboard.config import OffboardConfig
 from offboard.estimator import PlanarEstimate
 from offboard.failsafe import fallback_descent_setpoint
@@ -43,35 +58,89 @@ class PipelineOutput:
         return self.theta_sp is not None
 
 
-class CommandPipeline:
-    """The pipeline for one configuration and hover thrust (``ThrustMap`` rejects limits that exclude it)."""
+def replace_pitch(pitch: PitchReference, theta: float, tilt_max: float) -> PitchReference:
+    """``pitch`` with its ``theta_ref`` moved to ``theta`` (tilt-limited again)."""
+    theta, rate, limited = limit_tilt(theta, pitch.thetadot_ref, tilt_max)
+    return PitchReference(theta, rate, pitch.limited or limited)
 
-    def __init__(self, cfg: OffboardConfig, hover_thrust: float, *, law=None, params=None) -> None:
+
+def torque_setpoint_mode(configured: str, flavour: str) -> str:
+    """``"rates"``, ``"attitude"`` or ``"attitude_rates"`` for a torque law on ``flavour`` (module docstring)."""
+    if configured != "auto":
+        return configured
+    return "attitude_rates" if flavour == af.ARDUPILOT else "rates"
+
+
+class CommandPipeline:
+    """The pipeline for one configuration and hover thrust (``ThrustMap`` rejects limits that exclude it).
+
+    ``flavour``: the autopilot (``"px4"`` / ``"ardupilot"``), which picks the torque-law setpoint;
+    ``angle_boost``: the autopilot divides thrust by the cosine of the tilt (ArduPilot ``ATC_ANGLE_BOOST``).
+    ``step(..., assist=True)`` runs the take-off controller (``offboard.assist.TakeoffLaw``) instead of the law.
+    """
+
+    def __init__(self, cfg: OffboardConfig, hover_thrust: float, *, law=None, params=None, flavour: str = af.PX4,
+                 angle_boost: bool = False) -> None:
         self.cfg = cfg
         self.law = law if law is not None else get_law(cfg.controller)
         self.params = params if params is not None else cfg.law_params()
+        self.flavour = flavour
+        self.angle_boost = bool(angle_boost)
+        self.torque_setpoint = torque_setpoint_mode(cfg.attitude.torque_setpoint, flavour)
+        self.takeoff_law = TakeoffLaw()
+        self.takeoff_params = TakeoffParams(cfg.assist, self.params.m, self.params.g, self.params.J)
+        self.ground_z = 0.0
+        """Altitude of the ground [m]: the hover-thrust estimate only learns while airborne above it."""
+        a = cfg.assist
+        self.disturbance: AlongLineDisturbance | None = None
+        if a.enabled and a.disturbance_observer:
+            self.disturbance = AlongLineDisturbance(a.disturbance_bandwidth_rad_s, self.params.g,
+                                                    a.disturbance_max_m_s2)
+        self.alignment: AttitudeAlignment | None = None
+        if a.enabled and a.attitude_alignment:
+            self.alignment = AttitudeAlignment(a.attitude_alignment_tau_s)
         self.hover_thrust = float(hover_thrust)
         self.torque_to_attitude = TorqueToAttitude(self.params.J, cfg.attitude.tilt_max, cfg.attitude.pitch_rate_max)
         t = cfg.thrust
         self.thrust_map = ThrustMap(self.params.m, self.params.g, self.hover_thrust, t.thrust_min, t.thrust_max)
         self.hover_estimator: HoverThrustEstimator | None = None
-        if t.estimate_hover:
+        if t.estimate_hover or cfg.assist.enabled:
             span = t.thrust_max - t.thrust_min
             bounds = (max(0.1, t.thrust_min + 0.05 * span), min(0.9, t.thrust_max - 0.05 * span))
             self.hover_estimator = HoverThrustEstimator(self.hover_thrust, self.params.g,
                                                         tau_s=t.hover_estimate_tau_s, bounds=bounds)
 
     def engage(self, est: PlanarEstimate) -> None:
-        """Seed the torque -> attitude integrator from the measured attitude (entering TAKEOFF)."""
-        self.torque_to_attitude.reset(est.state.theta, est.state.thetadot)
+        """Seed the torque -> attitude integrator from the measured attitude (entering TAKEOFF), in the law's frame
+        (the measured pitch less the disturbance observer's offset)."""
+        self.torque_to_attitude.reset(est.state.theta - self._pitch_offset(), est.state.thetadot)
 
-    def step(self, t_phase: float, dt: float, est: PlanarEstimate, ref: Reference) -> PipelineOutput:
+    def _pitch_offset(self) -> float:
+        """Law frame -> the autopilot's: the attitude alignment plus the disturbance observer's pitch."""
+        align = 0.0 if self.alignment is None else self.alignment.pitch
+        return align + (0.0 if self.disturbance is None else self.disturbance.pitch_offset)
+
+    def _align(self, dt: float, est: PlanarEstimate) -> tuple[float, float]:
+        """Update the attitude alignment; the (roll, pitch) offsets of the autopilot's frame from the mocap's."""
+        a = self.alignment
+        if a is None:
+            return 0.0, 0.0
+        if est.pitch_mocap is not None and est.roll_mocap is not None:
+            a.update(dt, est.roll, est.state.theta, est.roll_mocap, est.pitch_mocap, est.state.thetadot)
+        return a.roll, a.pitch
+
+    def step(self, t_phase: float, dt: float, est: PlanarEstimate, ref: Reference, *,
+             assist: bool = False) -> PipelineOutput:
         cfg = self.cfg
         if not self.torque_to_attitude.engaged:
             self.engage(est)
         error = None
+        law, params = (self.takeoff_law, self.takeoff_params) if assist else (self.law, self.params)
+        roll_align, pitch_align = self._align(dt, est)
+        offset = self._pitch_offset()
+        state = est.state if offset == 0.0 else dataclasses.replace(est.state, theta=est.state.theta - offset)
         try:
-            cmd = self.law.compute(t_phase, est.state, ref, self.params)
+            cmd = law.compute(t_phase, state, ref, params)
         except LAW_ERRORS as exc:
             error = str(exc)
             cmd = Command(math.nan, math.nan)
@@ -81,22 +150,33 @@ class CommandPipeline:
                                            cfg.failsafe.fallback_thrust_ratio)
             return PipelineOutput(cmd, sp, False, None, error)
         pitch = self.torque_to_attitude.step(cmd, dt)
+        if offset != 0.0:  # back from the law's frame to the vehicle's (offboard.assist)
+            pitch = replace_pitch(pitch, pitch.theta_ref + offset, self.cfg.attitude.tilt_max)
         yaw_offset = 0.0
         if est.yaw_mocap is not None:
             # Command the heading in the autopilot's frame so that the physical heading is the flight line.
             yaw_offset = math.remainder(est.yaw - est.yaw_mocap, 2 * math.pi)
         att = compose_attitude(pitch.theta_ref, est.y_lat, est.y_lat_dot, cfg.psi_line, cfg.lateral,
-                               cfg.attitude.tilt_max, yaw_offset)
-        u1 = roll_compensated_force(cmd.u1, att.roll) if cfg.thrust.roll_compensation else cmd.u1
+                               cfg.attitude.tilt_max, yaw_offset, roll_offset=roll_align)
+        u1 = roll_compensated_force(cmd.u1, att.roll - roll_align) if cfg.thrust.roll_compensation else cmd.u1
         thr = self.thrust_map(u1)
+        theta_true, roll_true = est.state.theta - pitch_align, est.roll - roll_align
         if self.hover_estimator is not None:  # learns from what this tick sends; used from the next tick on
             self.thrust_map.hover_thrust = self.hover_estimator.update(
-                dt, est.state.z, est.state.zdot, thr.thrust, est.state.theta, est.roll, thr.clamped)
-        if cmd.theta_d is None and cfg.attitude.torque_setpoint == "rates":
+                dt, est.state.z - self.ground_z, est.state.zdot, thr.thrust, theta_true, roll_true, thr.clamped)
+        if self.disturbance is not None:  # learns from this tick's measurement; acts from the next tick on
+            self.disturbance.update(dt, est.state.xdot, est.state.zdot, theta_true,
+                                    est.state.z - self.ground_z > self.cfg.landing.touchdown_height_m)
+        thrust = thr.thrust * math.cos(att.roll) * math.cos(att.pitch) if self.angle_boost else thr.thrust
+        mode = self.torque_setpoint
+        if cmd.theta_d is None and mode == "rates":
             lead = cmd.u2 / self.params.J * cfg.attitude.rate_lead_s
-            sp = self._rates_setpoint(est, att, pitch.thetadot_ref + lead, thr.thrust)
+            sp = self._rates_setpoint(est, att, pitch.thetadot_ref + lead, thrust)
+        elif cmd.theta_d is None and mode == "attitude_rates":
+            rates = body_rates_from_euler_rates(att.roll, att.pitch, 0.0, pitch.thetadot_ref, 0.0)
+            sp = AttitudeSetpoint.attitude_rates_thrust(att.q_frd_ned, rates, thrust)
         else:
-            sp = AttitudeSetpoint.attitude_thrust(att.q_frd_ned, thr.thrust)
+            sp = AttitudeSetpoint.attitude_thrust(att.q_frd_ned, thrust)
         return PipelineOutput(cmd, sp, thr.clamped, pitch.theta_ref, error)
 
     def _rates_setpoint(self, est: PlanarEstimate, att, pitch_rate: float, thrust: float) -> AttitudeSetpoint:

@@ -29,7 +29,8 @@ Sections and the module that owns each concept: ``estimator`` (``offboard.estima
 ``attitude`` (the torque -> attitude conversion and tilt limit), ``thrust`` (``offboard.thrust``), ``lateral``
 (``offboard.longitudinal.LateralGains``), ``failsafe`` (``offboard.failsafe.FailsafeConfig``), ``mission``
 (``offboard.missions.MissionConfig``), ``sequence`` (``offboard.flight_state.FsmConfig``), ``landing``
-(``offboard.landing.LandingConfig``), ``log``
+(``offboard.landing.LandingConfig``), ``assist`` (``offboard.assist.AssistConfig``: what makes the paper's laws
+fly a real quad; ``enabled = false`` is a paper-exact run), ``log``
 (``offboard.flight_log``), ``mavlink`` and ``zenoh`` (the links).
 """
 
@@ -45,6 +46,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from interfaces.pose_wire import pose_key
+from offboard.assist import AssistConfig
 from offboard.estimator import EstimatorConfig
 from offboard.failsafe import FailsafeConfig
 from offboard.flight_state import FsmConfig
@@ -54,7 +56,8 @@ from offboard.missions import MissionConfig
 
 FLAVOURS = ("auto", "px4", "ardupilot")
 POSE_FORMATS = ("native", "ros2")
-TORQUE_SETPOINTS = ("rates", "attitude")
+TORQUE_SETPOINTS = ("auto", "rates", "attitude", "attitude_rates")
+ANGLE_BOOST = ("auto", "on", "off")
 
 
 def _number(name: str, v, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False) -> None:
@@ -144,16 +147,18 @@ class AttitudeConfig:
 
     ``tilt_max_deg``: setpoint tilt limit (pitch, and pitch+roll combined). ``pitch_rate_max_deg_s``: optional
     limit of the integrated reference rate (absent = none). ``torque_setpoint``: how a torque law (LB, NLB, NS)
-    reaches the autopilot: ``"rates"`` (default; body rates + thrust, type_mask 128: the integrated pitch rate goes
-    to the autopilot's fast rate loop) or ``"attitude"`` (attitude + thrust, type_mask 7: the integrated pitch goes
-    through its slower attitude loop). ``rate_lead_s``: rates mode only, adds ``(u2/J) * rate_lead_s`` to the pitch
+    reaches the autopilot: ``"auto"`` (default: ``"rates"`` on PX4, ``"attitude_rates"`` on ArduPilot, see
+    ``offboard.command_pipeline``), ``"rates"`` (body rates + thrust, type_mask 128: the integrated pitch rate goes
+    to the autopilot's fast rate loop), ``"attitude"`` (attitude + thrust, type_mask 7: the integrated pitch goes
+    through its slower attitude loop) or ``"attitude_rates"`` (attitude with the rates as feed-forward, type_mask 0:
+    ArduPilot only). ``rate_lead_s``: rates mode only, adds ``(u2/J) * rate_lead_s`` to the pitch
     rate setpoint so a P rate loop of gain ``1/rate_lead_s`` produces the commanded angular acceleration at once (0 =
     off). ``attitude_gain_per_s``: rates mode only, the P gain [1/s] that turns roll/yaw errors into rate
     setpoints (the lateral and heading hold)."""
 
     tilt_max_deg: float = 35.0
     pitch_rate_max_deg_s: float | None = None
-    torque_setpoint: str = "rates"
+    torque_setpoint: str = "auto"
     rate_lead_s: float = 0.0
     attitude_gain_per_s: float = 6.5
 
@@ -181,7 +186,10 @@ class ThrustConfig:
     (absent = read it from the vehicle); ``thrust_min`` / ``thrust_max`` clamp; ``roll_compensation``: send
     ``u1 / cos(roll)`` so the lateral regulator's roll does not cost longitudinal force; ``estimate_hover``: learn
     the hover thrust in flight (``offboard.hover_thrust``, time constant ``hover_estimate_tau_s``), starting from
-    the vehicle's or the configured value (off by default: the laws as published)."""
+    the vehicle's or the configured value (off by default here; ``[assist] enabled`` turns it on, as ``pvtol fly``
+    does by default). ``angle_boost``: whether the autopilot divides the thrust by the cosine of the tilt, which
+    the loop then undoes: ``"auto"`` (ArduPilot: its ``ATC_ANGLE_BOOST``, default on; PX4: off), ``"on"``,
+    ``"off"``."""
 
     hover_thrust: float | None = None
     thrust_min: float = 0.0
@@ -189,6 +197,7 @@ class ThrustConfig:
     roll_compensation: bool = True
     estimate_hover: bool = False
     hover_estimate_tau_s: float = 2.0
+    angle_boost: str = "auto"
 
     def __post_init__(self) -> None:
         if self.hover_thrust is not None:
@@ -206,6 +215,8 @@ class ThrustConfig:
         if not isinstance(self.estimate_hover, bool):
             raise ValueError(f"estimate_hover must be a bool, got {self.estimate_hover!r}")
         _number("hover_estimate_tau_s", self.hover_estimate_tau_s, lo=0.1, hi=100)
+        if self.angle_boost not in ANGLE_BOOST:
+            raise ValueError(f"angle_boost must be one of {ANGLE_BOOST}, got {self.angle_boost!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -255,6 +266,7 @@ class OffboardConfig:
     mission: MissionConfig = field(default_factory=MissionConfig)
     sequence: FsmConfig = field(default_factory=FsmConfig)
     landing: LandingConfig = field(default_factory=LandingConfig)
+    assist: AssistConfig = field(default_factory=AssistConfig)
     log: LogConfig = field(default_factory=LogConfig)
 
     def __post_init__(self) -> None:

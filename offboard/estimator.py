@@ -170,7 +170,8 @@ class PlanarEstimate:
     ``y_lat`` [m], ``y_lat_dot`` [m/s]: offset to the right of the flight line and its rate. ``roll``, ``yaw``
     [rad]: from the attitude source. ``yaw_mocap`` [rad]: the newest tracked mocap quaternion's yaw (``None`` if
     none was given); ``yaw - yaw_mocap`` is the autopilot's heading offset from the mocap frame (the
-    ``yaw_offset`` of ``longitudinal.compose_attitude`` when the autopilot does not fuse mocap).
+    ``yaw_offset`` of ``longitudinal.compose_attitude`` when the autopilot does not fuse mocap). ``roll_mocap``,
+    ``pitch_mocap`` [rad]: the same quaternion's roll and pitch (``offboard.assist.AttitudeAlignment``).
     ``t_sample_s``: capture time the filter is at (newest sample, tracked or not); ``t_tracked_s``: newest tracked
     sample; ``predicted_s``: latency compensation applied [s].
     """
@@ -184,6 +185,8 @@ class PlanarEstimate:
     t_tracked_s: float
     predicted_s: float
     yaw_mocap: float | None = None
+    roll_mocap: float | None = None
+    pitch_mocap: float | None = None
 
     def is_finite(self) -> bool:
         return self.state.is_finite() and all(math.isfinite(v) for v in (self.y_lat, self.y_lat_dot, self.roll,
@@ -195,7 +198,7 @@ class PlanarEstimate:
             "x": s.x, "xdot": s.xdot, "z": s.z, "zdot": s.zdot, "theta": s.theta, "thetadot": s.thetadot,
             "y_lat": self.y_lat, "y_lat_dot": self.y_lat_dot, "roll": self.roll, "yaw": self.yaw,
             "t_sample_s": self.t_sample_s, "t_tracked_s": self.t_tracked_s, "predicted_s": self.predicted_s,
-            "yaw_mocap": self.yaw_mocap,
+            "yaw_mocap": self.yaw_mocap, "roll_mocap": self.roll_mocap, "pitch_mocap": self.pitch_mocap,
         }
 
 
@@ -217,6 +220,7 @@ class PlanarEstimator:
         self._theta = ConstantVelocityKalman(1, c.angle_accel_noise_psd, c.angle_noise_rad**2, 1.0)
         self._t_tracked: float | None = None
         self._mocap_roll = 0.0
+        self._mocap_pitch: float | None = None
         self._mocap_yaw: float | None = None
         self._att: tuple[float, float, float, float, float] | None = None  # roll, pitch, yaw, thetadot, t
         self.accepted = 0
@@ -259,6 +263,7 @@ class PlanarEstimator:
         theta = None
         if q_frd_ned is not None:
             self._mocap_roll, pitch, self._mocap_yaw = euler_from_quat(tuple(float(v) for v in q_frd_ned))
+            self._mocap_pitch = pitch
             if self.config.attitude_source == "mocap":
                 theta = pitch
         elif self.config.attitude_source == "mocap":
@@ -338,6 +343,8 @@ class PlanarEstimator:
             t_tracked_s=self._t_tracked,
             predicted_s=dt,
             yaw_mocap=self._mocap_yaw,
+            roll_mocap=None if self._mocap_pitch is None else self._mocap_roll,
+            pitch_mocap=self._mocap_pitch,
         )
 
 

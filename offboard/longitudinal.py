@@ -101,13 +101,14 @@ class LongitudinalAttitude:
 
 
 def compose_attitude(theta_ref: float, y_lat: float, y_lat_dot: float, psi_line: float, gains: LateralGains,
-                     tilt_max: float, yaw_offset: float = 0.0) -> LongitudinalAttitude:
-    """Full attitude setpoint: roll from the lateral PD, pitch = ``theta_ref``, yaw = ``psi_line + yaw_offset``,
-    combined tilt limit, then ``quat_from_euler``."""
-    values = (theta_ref, y_lat, y_lat_dot, psi_line, yaw_offset)
+                     tilt_max: float, yaw_offset: float = 0.0, roll_offset: float = 0.0) -> LongitudinalAttitude:
+    """Full attitude setpoint: roll from the lateral PD (plus ``roll_offset``, the autopilot's roll frame off the
+    mocap's), pitch = ``theta_ref``, yaw = ``psi_line + yaw_offset``, combined tilt limit, then
+    ``quat_from_euler``."""
+    values = (theta_ref, y_lat, y_lat_dot, psi_line, yaw_offset, roll_offset)
     if not all(math.isfinite(v) for v in values):
         raise ValueError(f"compose_attitude needs finite inputs, got {values!r}")
-    roll = roll_setpoint(y_lat, y_lat_dot, gains)
+    roll = roll_setpoint(y_lat, y_lat_dot, gains) + roll_offset
     roll, pitch, limited = limit_combined_tilt(roll, theta_ref, tilt_max)
     yaw = math.remainder(psi_line + yaw_offset, 2.0 * math.pi)
     return LongitudinalAttitude(roll, pitch, yaw, quat_from_euler(roll, pitch, yaw), limited)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from controllers.registry import get as get_law
 from controllers.types import Command, PlanarState, Reference
 from interfaces.frames import euler_from_quat
+from offboard.assist import HoverSettle
 from offboard.command_pipeline import CommandPipeline
 from offboard.command_runner import CommandRunner, Job
 from offboard.config import OffboardConfig
@@ -119,6 +120,7 @@ class OffboardLoop:
         self._abort_edges = RequestEdges(abort_requested)
         self._stop_edges = RequestEdges(stop_requested)
         self.ground = GroundReference()
+        self.settle = HoverSettle(cfg.assist)
         self.touchdown = TouchdownDetector(cfg.landing)
         self.on_status = on_status
         self.lockstep = cfg.lockstep
@@ -426,6 +428,8 @@ class OffboardLoop:
         if self.fsm.state is S.TAKEOFF and self._profile is not None and est is not None:
             takeoff_done = self._profile.is_settled(t - self._t_phase0, est.state.x, est.state.z,
                                                     self.cfg.mission.takeoff_tolerance_m)
+            if self.cfg.assist.assists_takeoff and self.pipeline is not None:
+                takeoff_done = self._settled(t, takeoff_done)
         mission_done = self.fsm.state is S.MISSION and t - self._t_phase0 >= self.mission.duration_s
         abort = self._abort_edges() or self._aborted_reason is not None
         touchdown = False
@@ -461,6 +465,19 @@ class OffboardLoop:
     def _job_failed(self, name: str) -> bool:
         job = self._jobs.get(name)
         return job is not None and job.done and not job.ok
+
+    def _settled(self, t: float, at_start: bool) -> bool:
+        """Assisted take-off: at the start point, hover until the hover-thrust estimate has converged."""
+        hover = self.pipeline.thrust_map.hover_thrust
+        dob = self.pipeline.disturbance
+        d = 0.0 if dob is None else dob.d
+        done, converged = self.settle.update(t, at_start, hover, d)
+        if done:
+            self._event(t, {"type": "hover_settled", "converged": converged, "hover_thrust": hover,
+                            "hover_thrust_initial": self.hover_thrust, "disturbance_m_s2": d,
+                            **({} if converged else {"reason": f"hover-thrust estimate not converged after "
+                                                               f"{self.cfg.assist.settle_max_s} s at the start"})})
+        return done
 
     def _job_finished(self, name: str) -> bool:
         job = self._jobs.get(name)
@@ -518,10 +535,27 @@ class OffboardLoop:
         if not 0.0 < self.hover_thrust < 1.0:
             raise ValueError(f"hover thrust {self.hover_thrust} is outside (0, 1)")
         info["hover_thrust"] = self.hover_thrust
-        if self.link.flavour == "ardupilot":
+        flavour = self.link.flavour
+        if flavour == "ardupilot":
             self.link.require_thrust_as_thrust()
-        self.pipeline = CommandPipeline(self.cfg, self.hover_thrust, law=self.law, params=self.params)
+        info["angle_boost"] = boost = self._angle_boost(flavour)
+        self.pipeline = CommandPipeline(self.cfg, self.hover_thrust, law=self.law, params=self.params,
+                                        flavour=flavour, angle_boost=boost)
+        info["torque_setpoint"] = self.pipeline.torque_setpoint
         return info
+
+    def _angle_boost(self, flavour: str) -> bool:
+        """Does the autopilot divide our thrust by cos(tilt)? ArduPilot: ATC_ANGLE_BOOST (default 1,
+        ``AC_AttitudeControl.cpp``); unreadable -> its default. PX4 does not."""
+        mode = self.cfg.thrust.angle_boost
+        if mode != "auto":
+            return mode == "on"
+        if flavour != "ardupilot":
+            return False
+        try:
+            return bool(self.link.read_param("ATC_ANGLE_BOOST"))
+        except Exception:  # noqa: BLE001 - a vehicle without the parameter: the real autopilot's default
+            return True
 
     def _submit(self, name: str, fn) -> None:
         self._jobs[name] = self.runner.submit(name, fn)
@@ -542,6 +576,8 @@ class OffboardLoop:
                 x, z = est.state.x, est.state.z
                 if new is S.TAKEOFF:
                     self.pipeline.engage(est)
+                    self.pipeline.ground_z = self.ground.z
+                    self._event(t, {"type": "ground", "z": self.ground.z, "samples": self.ground.samples})
                     self._profile = takeoff_profile((x, z), self.mission.start_position,
                                                     self.cfg.mission.takeoff_speed_mps, self.cfg.mission.ramp_s)
                 elif new is S.LAND:
@@ -551,6 +587,8 @@ class OffboardLoop:
                                                  ramp_s=self.cfg.mission.ramp_s)
             if new is S.MISSION:
                 self._profile = None
+                if self.cfg.assist.assists_takeoff and est is not None:
+                    self.pipeline.engage(est)  # the law takes over at rest at its start: seed it there
         elif new is S.SPOOL_DOWN:
             last = self._last_sp
             thrust = last.thrust if last is not None else 0.0
@@ -608,7 +646,7 @@ class OffboardLoop:
     def _law_setpoint(self, state: FlightState, t: float, dt: float, est: PlanarEstimate):
         t_phase = t - self._t_phase0
         ref: Reference = self.mission.reference(t_phase) if state is S.MISSION else self._profile.reference(t_phase)
-        out = self.pipeline.step(t_phase, dt, est, ref)
+        out = self.pipeline.step(t_phase, dt, est, ref, assist=self._assisted(state))
         if out.law_error is not None:
             self.stats.law_errors += 1
             self._event(t, {"type": "law_error", "error": out.law_error})
@@ -621,6 +659,11 @@ class OffboardLoop:
             self.stats.thrust_clamps += 1
             self._last_thrust_clamped = True
         return out.setpoint, out.command, ref, t_phase, out.thrust_clamped
+
+    def _assisted(self, state: FlightState) -> bool:
+        """The take-off controller flies this phase (``offboard.assist``), not the law under test."""
+        a = self.cfg.assist
+        return (state is S.TAKEOFF and a.assists_takeoff) or (state is S.LAND and a.assists_landing)
 
     # ------------------------------------------------------------------------------------------------ output
     def _trace(self, t_phase: float, st: PlanarState, ref: Reference, cmd: Command, sp) -> None:
@@ -655,6 +698,7 @@ class OffboardLoop:
             "state": state.value,
             "t_phase": t_phase,
             "mission": state is S.MISSION,
+            "assist": self._assisted(state),
             "estimate": None if est is None else est.as_dict(),
             "reference": None if ref is None else _ref_dict(ref),
             "command": None if cmd is None else _cmd_dict(cmd),
@@ -662,6 +706,8 @@ class OffboardLoop:
             "thrust_clamped": thrust_clamped,
             **({"hover_thrust": self.pipeline.thrust_map.hover_thrust}
                if self.pipeline is not None and self.pipeline.hover_estimator is not None else {}),
+            **({"disturbance_m_s2": self.pipeline.disturbance.d}
+               if self.pipeline is not None and self.pipeline.disturbance is not None else {}),
             "inputs": {
                 "pose_seq": None if pose is None else pose.seq,
                 "pose_t_capture_ns": None if pose is None else pose.t_capture_ns,

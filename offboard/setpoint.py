@@ -2,10 +2,14 @@
 
 It mirrors MAVLink ``SET_ATTITUDE_TARGET`` (DESIGN.md "MAVLink"): a quaternion ``q_frd_ned`` (w, x, y, z) rotating
 body FRD into NED, a normalized collective thrust in [0, 1], body rates (p, q, r) [rad/s] in FRD, and the
-``type_mask`` that says which of them the autopilot must ignore. Only two masks are produced:
+``type_mask`` that says which of them the autopilot must ignore. Only three masks are produced:
 
 - ``TYPE_MASK_ATTITUDE_THRUST`` = 7 (bits 0-2: ignore roll, pitch and yaw body rate): fly the attitude, thrust;
-- ``TYPE_MASK_RATES_THRUST`` = 128 (bit 7: ignore attitude): fly the body rates, thrust.
+- ``TYPE_MASK_RATES_THRUST`` = 128 (bit 7: ignore attitude): fly the body rates, thrust;
+- ``TYPE_MASK_ATTITUDE_RATES_THRUST`` = 0 (nothing ignored): fly the attitude with the body rates as angular-velocity
+  feed-forward, thrust. ArduCopter's GUIDED does exactly that (``GCS_MAVLINK_Copter::
+  handle_message_set_attitude_target`` -> ``ModeGuided::angle_control_run`` -> ``input_quaternion(q, ang_vel)``);
+  PX4 would publish an attitude and a rate setpoint side by side, so the loop never sends it to PX4.
 
 ``THROTTLE_IGNORE`` (bit 6) is never set: an attitude setpoint without thrust would leave the altitude to whatever
 the autopilot last had. Only the MAVLink link encodes this type, and the simulated vehicle decodes it from the same
@@ -30,7 +34,8 @@ TYPE_MASK_ATTITUDE_THRUST = (
     TYPE_MASK_BODY_ROLL_RATE_IGNORE | TYPE_MASK_BODY_PITCH_RATE_IGNORE | TYPE_MASK_BODY_YAW_RATE_IGNORE
 )  # 7
 TYPE_MASK_RATES_THRUST = TYPE_MASK_ATTITUDE_IGNORE  # 128
-VALID_TYPE_MASKS = (TYPE_MASK_ATTITUDE_THRUST, TYPE_MASK_RATES_THRUST)
+TYPE_MASK_ATTITUDE_RATES_THRUST = 0
+VALID_TYPE_MASKS = (TYPE_MASK_ATTITUDE_THRUST, TYPE_MASK_RATES_THRUST, TYPE_MASK_ATTITUDE_RATES_THRUST)
 
 UNIT_QUATERNION_TOLERANCE = 1e-6
 """Allowed | |q| - 1 |. The constructors normalise; the tolerance only admits round-off."""
@@ -85,11 +90,12 @@ class AttitudeSetpoint:
             raise ValueError("type_mask must never set THROTTLE_IGNORE (64)")
         if self.type_mask not in VALID_TYPE_MASKS:
             raise ValueError(
-                f"type_mask must be 7 (attitude + thrust) or 128 (body rates + thrust), got {self.type_mask}"
+                f"type_mask must be 7 (attitude + thrust), 128 (body rates + thrust) or 0 (attitude + body rates + "
+                f"thrust), got {self.type_mask}"
             )
-        if self.type_mask == TYPE_MASK_RATES_THRUST:
+        if self.type_mask in (TYPE_MASK_RATES_THRUST, TYPE_MASK_ATTITUDE_RATES_THRUST):
             if self.body_rates_frd is None:
-                raise ValueError("body_rates_frd is required with type_mask 128 (body rates + thrust)")
+                raise ValueError(f"body_rates_frd is required with type_mask {self.type_mask}")
             object.__setattr__(self, "body_rates_frd", _finite_tuple("body_rates_frd", self.body_rates_frd, 3))
         elif self.body_rates_frd is not None:
             raise ValueError("body_rates_frd must be None with type_mask 7 (the autopilot ignores body rates)")
@@ -114,6 +120,11 @@ class AttitudeSetpoint:
         """Body rates + thrust (type_mask 128). The quaternion is ignored by the autopilot; it is sent as given
         (identity by default) because the wire message always carries one."""
         return cls(_normalized(q_frd_ned), thrust, tuple(body_rates_frd), TYPE_MASK_RATES_THRUST)
+
+    @classmethod
+    def attitude_rates_thrust(cls, q_frd_ned: Quat, body_rates_frd: Rates, thrust: float) -> AttitudeSetpoint:
+        """Attitude + body-rate feed-forward + thrust (type_mask 0; ArduPilot only, module docstring)."""
+        return cls(_normalized(q_frd_ned), thrust, tuple(body_rates_frd), TYPE_MASK_ATTITUDE_RATES_THRUST)
 
     @classmethod
     def idle(cls, yaw: float = 0.0) -> AttitudeSetpoint:

@@ -25,6 +25,7 @@ SUBCOMMANDS = (
     "replay",
     "report",
     "faults",
+    "sitl",
 )
 
 

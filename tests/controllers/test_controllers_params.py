@@ -79,6 +79,20 @@ def test_table1_values():
     assert HSC_SIGMA_READING == "vectors"
 
 
+def test_hsc_axes_reading_gives_each_axis_its_two_table1_bounds():
+    """ERRATA.md's open question, both readings kept: "axes" reads (sigma_1..sigma_4) as (sigma_11, sigma_21,
+    sigma_12, sigma_22), so the vertical position term gets 0.5 m/s^2 instead of 0.1 (sim column)."""
+    sim, exp = registry.get("hsc").preset("sim_axes"), registry.get("hsc").preset("exp_axes")
+    assert (sim.sigma1_x, sim.sigma2_x, sim.sigma1_z, sim.sigma2_z) == (0.5, 0.1, 0.5, 0.35)
+    assert (exp.sigma1_x, exp.sigma2_x, exp.sigma1_z, exp.sigma2_z) == (0.5, 0.2, 0.5, 0.4)
+    assert (sim.a11, sim.a22, sim.b11, sim.b22) == (5, 0.9, 3, 0.55)
+    assert sim.satisfies_eq58_per_axis and exp.satisfies_eq58_per_axis
+    vectors = registry.get("hsc").preset("sim")
+    assert sim.sigma1_z / vectors.sigma1_z == pytest.approx(5.0)  # the vertical authority the choice is about
+    with pytest.raises(ValueError, match="reading must be one of"):
+        HSCParams.from_table1(0.5, 0.1, 0.5, 0.35, a11=5, a22=0.9, b11=3, b22=0.55, reading="rows")
+
+
 def test_nested_preset_satisfies_the_nesting_conditions():
     p = registry.get("ns").preset("nested")
     assert p.satisfies_nesting

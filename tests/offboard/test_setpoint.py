@@ -58,7 +58,8 @@ def test_idle_is_level_zero_thrust():
         ({"thrust": True}, "thrust must be a number"),
         ({"type_mask": 7 | 64}, "THROTTLE_IGNORE"),
         ({"type_mask": 64}, "THROTTLE_IGNORE"),
-        ({"type_mask": 0}, "type_mask must be 7"),
+        ({"type_mask": 3}, "type_mask must be 7"),
+        ({"type_mask": 0}, "body_rates_frd is required with type_mask 0"),
         ({"type_mask": 128}, "body_rates_frd is required"),
         ({"body_rates_frd": (0.0, 0.0, 0.0)}, "must be None with type_mask 7"),
         ({"type_mask": 128, "body_rates_frd": (0.0, math.nan, 0.0)}, "body_rates_frd must be finite"),
@@ -68,6 +69,13 @@ def test_validation_rejects(kwargs, match):
     args = {"q_frd_ned": (1.0, 0.0, 0.0, 0.0), "thrust": 0.5, "body_rates_frd": None, "type_mask": 7} | kwargs
     with pytest.raises(ValueError, match=match):
         AttitudeSetpoint(**args)
+
+
+def test_attitude_with_rate_feed_forward_is_mask_zero():
+    """ArduCopter's GUIDED flies attitude + body rates as input_quaternion(q, ang_vel) (mode_guided.cpp)."""
+    sp = AttitudeSetpoint.attitude_rates_thrust((1.0, 0.0, 0.0, 0.0), (0.0, 0.2, 0.0), 0.4)
+    assert sp.type_mask == 0 and sp.body_rates_frd == (0.0, 0.2, 0.0)
+    assert not sp.ignores_attitude and not sp.ignores_body_rates
 
 
 def test_constructors_reject_nan():
