@@ -17,7 +17,8 @@ from interfaces.signing_key import load_signing_key
 from interfaces.zenoh_session import DEFAULT_CONNECT, open_session
 from offboard.config import OffboardConfig, config_to_dict
 from offboard.flight_log import FlightLogWriter, default_log_path
-from offboard.loop import FlightResult, OffboardLoop
+from offboard.flight_result import FlightResult
+from offboard.loop import OffboardLoop
 from offboard.mavlink_link import MavlinkLink
 from offboard.missions import Mission, build_mission
 from offboard.mocap_input import MocapInput

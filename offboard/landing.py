@@ -105,3 +105,35 @@ def spool_down_setpoint(thrust0: float, t_in_state: float, spool_down_s: float, 
     """Level at heading ``yaw``, thrust ramped linearly from ``thrust0`` to 0 over ``spool_down_s``, then 0."""
     frac = max(0.0, 1.0 - t_in_state / spool_down_s)
     return AttitudeSetpoint.from_euler(0.0, 0.0, yaw, max(0.0, min(1.0, thrust0 * frac)))
+
+
+@dataclass(frozen=True, slots=True)
+class DisarmStep:
+    """A step of the DISARM state: ``name`` (``disarmed``, ``autopilot_land``, ``forced_disarm``) and the reason for
+    the event log (empty for the plain outcome)."""
+
+    name: str
+    reason: str = ""
+
+
+def disarm_step(done: set[str] | frozenset[str], *, armed: bool, disarm_ok: bool, disarm_refused: bool,
+                resting: bool, time_in_state_s: float, cfg: LandingConfig) -> DisarmStep | None:
+    """The next thing to do in DISARM, given the steps already ``done``, or ``None``.
+
+    Disarmed after our own accepted disarm -> ``disarmed`` (the landing's outcome). A refused disarm -> hand the
+    vehicle to the autopilot's LAND (ArduCopter refuses a MAVLink disarm until its land detector fires,
+    ``AP_Arming_Copter::disarm``; in LAND on the ground it fires and the mode disarms). Still armed
+    ``force_disarm_after_s`` into DISARM while the mocap shows it resting on the ground -> a forced disarm
+    (``force_disarm_on_ground``).
+    """
+    if not armed:
+        if disarm_ok and not done & {"autopilot_land", "forced_disarm", "disarmed"}:
+            return DisarmStep("disarmed")
+        return None
+    if disarm_refused and "autopilot_land" not in done:
+        return DisarmStep("autopilot_land", "disarm refused: the autopilot's LAND finishes the landing")
+    if (cfg.force_disarm_on_ground and resting and "forced_disarm" not in done
+            and time_in_state_s >= cfg.force_disarm_after_s):
+        return DisarmStep("forced_disarm", f"still armed {cfg.force_disarm_after_s} s after touchdown, resting on "
+                                           "the ground (mocap): forced disarm")
+    return None

@@ -12,10 +12,9 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 from controllers.registry import get as get_law
-from controllers.types import Command, PlanarState, Reference
+from controllers.types import Reference
 from interfaces.frames import euler_from_quat
 from offboard.assist import HoverSettle
 from offboard.command_pipeline import CommandPipeline
@@ -30,76 +29,26 @@ from offboard.failsafe import (
     fallback_descent_setpoint,
     land_failsafe_names,
 )
+from offboard.flight_result import FlightResult, LoopStats, MissionTrace
 from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine, flight_outcome
-from offboard.landing import GroundReference, TouchdownDetector, spool_down_setpoint
+from offboard.landing import GroundReference, TouchdownDetector, disarm_step, spool_down_setpoint
 from offboard.missions import Mission, land_profile, takeoff_profile
+from offboard.request_edges import RequestEdges
 from offboard.setpoint import AttitudeSetpoint
 from offboard.stream_requests import StreamRequests, required_streams
+from offboard.tick_record import tick_record
 from offboard.ticker import REBOOT_BACKSTEP_MS
+from offboard.vehicle_prep import prepare_vehicle
 
 MAV_LANDED_STATE_ON_GROUND = 1
 AIRBORNE_M = 0.3
 GROUND_M = 0.05
 S = FlightState
 _REQUEST_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE})
+"""States in which missing streams are (re-)requested: before arming, where a command job delays nothing."""
 _GROUND_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE, S.ARMING})
 """States in which a disarmed vehicle's mocap altitude is the ground reference."""
 _AIRBORNE = frozenset({S.TAKEOFF, S.MISSION, S.LAND})
-"""States in which missing streams are (re-)requested: before arming, where a command job delays nothing."""
-
-
-@dataclass
-class LoopStats:
-    ticks: int = 0
-    overruns: int = 0
-    sent: int = 0
-    send_errors: int = 0
-    law_errors: int = 0
-    nonfinite_commands: int = 0
-    thrust_clamps: int = 0
-    latency_ms: list[float] = field(default_factory=list)
-    """Capture of the pose used -> setpoint leaving the socket (wire clock; sim clock in lockstep)."""
-    compute_us: list[float] = field(default_factory=list)
-    """Wall time from the start of the tick to the send."""
-    jitter_ms: list[float] = field(default_factory=list)
-    """Real time only: tick start after its deadline."""
-    transport_ms: list[float] = field(default_factory=list)
-    """Per new pose: capture -> arrival at our Zenoh input (wire clock)."""
-    reaction_ms: list[float] = field(default_factory=list)
-    """Per new pose: arrival -> the first setpoint computed from it leaving the socket (waiting for the next tick
-    plus the tick's own time)."""
-
-
-@dataclass
-class MissionTrace:
-    """The mission phase, sampled each tick (mission time from 0): what ``pvtol demo`` scores."""
-
-    t: list[float] = field(default_factory=list)
-    state: list[tuple[float, ...]] = field(default_factory=list)
-    x_ref: list[float] = field(default_factory=list)
-    z_ref: list[float] = field(default_factory=list)
-    u1: list[float] = field(default_factory=list)
-    u2: list[float] = field(default_factory=list)
-    theta_d: list[float] = field(default_factory=list)
-    theta_sp: list[float] = field(default_factory=list)
-
-
-@dataclass
-class FlightResult:
-    outcome: str
-    """``completed``, ``failsafe``, ``crash``, ``pilot_override``, ``aborted`` or ``vehicle_lost``."""
-    final_state: str
-    failsafes: list[dict]
-    events: list[dict]
-    stats: LoopStats
-    trace: MissionTrace
-    mission_completed: bool
-    log_path: str | None = None
-    counters: dict = field(default_factory=dict)
-    landing: str | None = None
-    """How the flight ended on the ground: ``disarmed`` (our disarm), ``auto_disarm`` (the vehicle disarmed itself),
-    ``autopilot_land`` (the autopilot's LAND finished it), ``forced_disarm``, ``not_disarmed`` (still armed when
-    the loop ended) or ``None`` (never armed)."""
 
 
 class OffboardLoop:
@@ -323,7 +272,7 @@ class OffboardLoop:
         if not self.lockstep and tick.index > 0:
             self.stats.jitter_ms.append(tick.late_s * 1e3)
         if state is S.MISSION and est is not None and cmd is not None:
-            self._trace(t_phase, est.state, ref, cmd, sp)
+            self.trace.record(t_phase, est.state, ref, cmd, self._theta_sp)
         self._log_tick(tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped, snap)
         self._status(t, state, est, latency_ms)
 
@@ -484,28 +433,20 @@ class OffboardLoop:
         return job is not None and job.done
 
     def _disarm_fallbacks(self, t: float, snap, est: PlanarEstimate | None) -> None:
-        """DISARM: a refused disarm hands the vehicle to the autopilot's LAND (ArduCopter refuses a MAVLink disarm
-        until its land detector fires, ``AP_Arming_Copter::disarm``; LAND on the ground fires it and disarms); after
-        ``landing.force_disarm_after_s`` still armed but resting on the ground (mocap): a forced disarm."""
-        if not snap.armed:
-            if "autopilot_land" not in self._disarm_steps and "forced_disarm" not in self._disarm_steps \
-                    and self._job_ok("disarm"):
-                self._disarm_steps.add("disarmed")
-            return
-        kw = {"timeout_s": self.cfg.mavlink.command_timeout_s, "retries": self.cfg.mavlink.command_retries}
-        if self._job_failed("disarm") and "autopilot_land" not in self._disarm_steps:
-            self._disarm_steps.add("autopilot_land")
-            self._event(t, {"type": "landing", "step": "autopilot_land",
-                            "reason": "disarm refused: the autopilot's LAND finishes the landing"})
-            self._submit("handover", lambda: self.link.land(**kw))
-        c = self.cfg.landing
+        """DISARM: the fallbacks of ``offboard.landing.disarm_step``, each once."""
         resting = est is not None and self.touchdown.resting(est.state.z - self.ground.z, est.state.zdot)
-        if (c.force_disarm_on_ground and resting and "forced_disarm" not in self._disarm_steps
-                and self.fsm.time_in_state(t) >= c.force_disarm_after_s):
-            self._disarm_steps.add("forced_disarm")
-            self._event(t, {"type": "landing", "step": "forced_disarm",
-                            "reason": f"still armed {c.force_disarm_after_s} s after touchdown, resting on the "
-                                      "ground (mocap): forced disarm"})
+        step = disarm_step(self._disarm_steps, armed=snap.armed, disarm_ok=self._job_ok("disarm"),
+                           disarm_refused=self._job_failed("disarm"), resting=resting,
+                           time_in_state_s=self.fsm.time_in_state(t), cfg=self.cfg.landing)
+        if step is None:
+            return
+        self._disarm_steps.add(step.name)
+        if step.reason:
+            self._event(t, {"type": "landing", "step": step.name, "reason": step.reason})
+        kw = {"timeout_s": self.cfg.mavlink.command_timeout_s, "retries": self.cfg.mavlink.command_retries}
+        if step.name == "autopilot_land":
+            self._submit("handover", lambda: self.link.land(**kw))
+        elif step.name == "forced_disarm":
             self._submit("force_disarm", lambda: self.link.disarm(force=True, **kw))
 
     def _job_ok(self, name: str) -> bool:
@@ -526,36 +467,10 @@ class OffboardLoop:
                 self._event(t, {"type": "prepared", **self._prep.result})
 
     def _prepare(self) -> dict:
-        info: dict = {"flavour": self.link.flavour}
-        if self.hover_thrust is None:
-            self.hover_thrust = float(self.link.read_hover_thrust())
-            info["hover_thrust_source"] = "vehicle"
-        else:
-            info["hover_thrust_source"] = "config"
-        if not 0.0 < self.hover_thrust < 1.0:
-            raise ValueError(f"hover thrust {self.hover_thrust} is outside (0, 1)")
-        info["hover_thrust"] = self.hover_thrust
-        flavour = self.link.flavour
-        if flavour == "ardupilot":
-            self.link.require_thrust_as_thrust()
-        info["angle_boost"] = boost = self._angle_boost(flavour)
-        self.pipeline = CommandPipeline(self.cfg, self.hover_thrust, law=self.law, params=self.params,
-                                        flavour=flavour, angle_boost=boost)
-        info["torque_setpoint"] = self.pipeline.torque_setpoint
+        self.pipeline, info = prepare_vehicle(self.link, self.cfg, self.hover_thrust, law=self.law,
+                                              params=self.params)
+        self.hover_thrust = info["hover_thrust"]
         return info
-
-    def _angle_boost(self, flavour: str) -> bool:
-        """Does the autopilot divide our thrust by cos(tilt)? ArduPilot: ATC_ANGLE_BOOST (default 1,
-        ``AC_AttitudeControl.cpp``); unreadable -> its default. PX4 does not."""
-        mode = self.cfg.thrust.angle_boost
-        if mode != "auto":
-            return mode == "on"
-        if flavour != "ardupilot":
-            return False
-        try:
-            return bool(self.link.read_param("ATC_ANGLE_BOOST"))
-        except Exception:  # noqa: BLE001 - a vehicle without the parameter: the real autopilot's default
-            return True
 
     def _submit(self, name: str, fn) -> None:
         self._jobs[name] = self.runner.submit(name, fn)
@@ -666,17 +581,6 @@ class OffboardLoop:
         return (state is S.TAKEOFF and a.assists_takeoff) or (state is S.LAND and a.assists_landing)
 
     # ------------------------------------------------------------------------------------------------ output
-    def _trace(self, t_phase: float, st: PlanarState, ref: Reference, cmd: Command, sp) -> None:
-        tr = self.trace
-        tr.t.append(t_phase)
-        tr.state.append(st.as_tuple())
-        tr.x_ref.append(ref.x_d)
-        tr.z_ref.append(ref.z_d)
-        tr.u1.append(cmd.u1)
-        tr.u2.append(cmd.u2)
-        tr.theta_d.append(math.nan if cmd.theta_d is None else cmd.theta_d)
-        tr.theta_sp.append(self._theta_sp)
-
     def _event(self, t: float, event: dict) -> None:
         event = {"t": t, **event}
         self.events.append(event)
@@ -690,37 +594,9 @@ class OffboardLoop:
                   snap) -> None:
         if self.log is None:
             return
-        pose = self._pose
-        att = snap.attitude
-        rec = {
-            "t": tick.t,
-            "index": tick.index,
-            "state": state.value,
-            "t_phase": t_phase,
-            "mission": state is S.MISSION,
-            "assist": self._assisted(state),
-            "estimate": None if est is None else est.as_dict(),
-            "reference": None if ref is None else _ref_dict(ref),
-            "command": None if cmd is None else _cmd_dict(cmd),
-            "setpoint": None if sp is None else sp.as_dict(),
-            "thrust_clamped": thrust_clamped,
-            **({"hover_thrust": self.pipeline.thrust_map.hover_thrust}
-               if self.pipeline is not None and self.pipeline.hover_estimator is not None else {}),
-            **({"disturbance_m_s2": self.pipeline.disturbance.d}
-               if self.pipeline is not None and self.pipeline.disturbance is not None else {}),
-            "inputs": {
-                "pose_seq": None if pose is None else pose.seq,
-                "pose_t_capture_ns": None if pose is None else pose.t_capture_ns,
-                "attitude_time_boot_ms": None if att is None else att.time_boot_ms,
-                "attitude": None if att is None else [att.roll, att.pitch, att.yaw],
-                "armed": snap.armed,
-                "mode": snap.mode,
-                "in_offboard": snap.in_offboard,
-                "landed_state": snap.landed_state,
-            },
-            "timing": {"dt": tick.dt, "dt_raw": tick.dt_raw, "late_ms": tick.late_s * 1e3,
-                       "compute_us": compute_us, "latency_ms": latency_ms},
-        }
+        rec = tick_record(tick, state.value, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped,
+                          snap, self._pose, mission=state is S.MISSION, assist=self._assisted(state),
+                          pipeline=self.pipeline)
         self.log.log_tick(rec, log_time_ns=self._log_time_ns(tick.t))
 
     def _status(self, t: float, state, est, latency_ms) -> None:
@@ -731,34 +607,3 @@ class OffboardLoop:
                         "z": None if est is None else est.state.z, "latency_ms": latency_ms,
                         "ticks": self.stats.ticks, "overruns": self.ticker.overruns,
                         "mocap_rejects": sum(self.mocap.rejects.values())})
-
-
-def _ref_dict(r: Reference) -> dict:
-    return {"x_d": r.x_d, "z_d": r.z_d, "xdot_d": r.xdot_d, "xddot_d": r.xddot_d, "x3dot_d": r.x3dot_d,
-            "x4dot_d": r.x4dot_d, "zdot_d": r.zdot_d, "zddot_d": r.zddot_d, "z3dot_d": r.z3dot_d}
-
-
-def _cmd_dict(c: Command) -> dict:
-    return {"u1": c.u1, "u2": c.u2, "theta_d": c.theta_d, "thetadot_d": c.thetadot_d}
-
-
-class RequestEdges:
-    """New requests since the last call of a request flag: the CLI's flags count requests (``count``), so the state
-    machine acts on each one once (a second Ctrl-C escalates); a plain boolean callable gives one request per rising
-    edge."""
-
-    def __init__(self, flag: Callable[[], bool]) -> None:
-        self.flag = flag
-        self._prev = False
-        self._count = 0
-
-    def __call__(self) -> bool:
-        count = getattr(self.flag, "count", None)
-        if count is None:
-            now = bool(self.flag())
-            edge = now and not self._prev
-            self._prev = now
-            return edge
-        edge = count > self._count
-        self._count = count
-        return edge

@@ -11,7 +11,12 @@ real flight. Sources (``--source``):
 - ``auto``: asks for all of them and takes the first ground truth that arrives (HIL_STATE_QUATERNION, SIM_STATE or
   SIMSTATE); after ``auto_wait_s`` without one it falls back to ``local``. The choice is then kept for the run.
 
-Geodetic positions become local NED around the first fix (``interfaces.frames.ned_from_geodetic``). The bridge
+Geodetic positions become local NED around the first fix (``interfaces.frames.ned_from_geodetic``). The SITLs' ground
+truth is coarse: latitude/longitude in int32 1e-7 deg (1.1 cm), ArduPilot's SIM_STATE altitude in cm, and a pose
+that repeats until the next physics update; the loop's velocity filter turns such steps into velocity spikes that
+no real mocap (sub-millimetre) produces. Where the message also carries the true velocity (HIL_STATE_QUATERNION
+vx/vy/vz, SIM_STATE vn/ve/vd) the position is therefore the truth velocity integrated and pulled to the quantized
+position with time constant ``smooth_tau_s`` (``PositionSmoother``; 0 turns it off). The bridge
 sends only SET_MESSAGE_INTERVAL commands (COMMAND_LONG 511), re-sent every ``request_retry_s`` until the first pose
 is published: nothing that changes the vehicle's state, no heartbeat (which could mask a GCS failsafe).
 
@@ -75,6 +80,8 @@ class MocapFromMavlinkConfig:
     """Stop after this many wall-clock seconds (None: until interrupted)."""
     auto_wait_s: float = 1.0
     request_retry_s: float = 2.0
+    smooth_tau_s: float = 0.5
+    """Quantized ground truth smoothed with the true velocity (module docstring); 0 = off."""
 
     def __post_init__(self) -> None:
         if self.source not in SOURCES:
@@ -92,6 +99,8 @@ class MocapFromMavlinkConfig:
                 raise ValueError(f"mocap-from-mavlink {name} {getattr(self, name)!r} must be in 0..255")
         if self.duration_s is not None and not (self.duration_s > 0):
             raise ValueError(f"mocap-from-mavlink duration_s {self.duration_s!r} must be > 0")
+        if not (self.smooth_tau_s >= 0 and math.isfinite(self.smooth_tau_s)):
+            raise ValueError(f"mocap-from-mavlink smooth_tau_s must be >= 0, got {self.smooth_tau_s!r}")
         if not (self.auto_wait_s >= 0) or not (self.request_retry_s > 0):
             raise ValueError("mocap-from-mavlink auto_wait_s must be >= 0 and request_retry_s > 0")
 
@@ -115,10 +124,33 @@ def _unit_quat(w: float, x: float, y: float, z: float) -> Quat | None:
     return (vals[0] / n, vals[1] / n, vals[2] / n, vals[3] / n)
 
 
+class PositionSmoother:
+    """Complementary filter of a quantized position with a velocity (module docstring): ``update(p, v, t_ns)``."""
+
+    def __init__(self, tau_s: float) -> None:
+        self.tau_s = float(tau_s)
+        self._p: list[float] | None = None
+        self._t_ns: int | None = None
+
+    def update(self, p: Vec3, v: Vec3, t_ns: int) -> Vec3:
+        if self.tau_s <= 0 or not all(math.isfinite(c) for c in v):
+            return p
+        if self._p is None or self._t_ns is None or not 0 < t_ns - self._t_ns < 500_000_000:
+            self._p, self._t_ns = list(p), t_ns
+            return p
+        dt = (t_ns - self._t_ns) * 1e-9
+        self._t_ns = t_ns
+        k = dt / (self.tau_s + dt)
+        for i in range(3):
+            predicted = self._p[i] + v[i] * dt
+            self._p[i] = predicted + k * (p[i] - predicted)
+        return (self._p[0], self._p[1], self._p[2])
+
+
 class PoseAssembler:
     """Builds NED/FRD poses from a vehicle's MAVLink messages (no I/O; ``feed`` one message at a time)."""
 
-    def __init__(self, source: str = "auto", auto_wait_s: float = 1.0) -> None:
+    def __init__(self, source: str = "auto", auto_wait_s: float = 1.0, smooth_tau_s: float = 0.5) -> None:
         if source not in SOURCES:
             raise ValueError(f"pose source {source!r} must be one of {', '.join(SOURCES)}")
         self.requested = source
@@ -131,6 +163,7 @@ class PoseAssembler:
         self._local: Vec3 | None = None
         self._origin: tuple[float, float, float] | None = None
         self._sim_state_seen = False
+        self._smoother = PositionSmoother(smooth_tau_s)
         self.invalid = 0
         """Messages dropped for a NaN/zero quaternion or position."""
 
@@ -187,6 +220,7 @@ class PoseAssembler:
                 self.invalid += 1
                 return None
             p = self._geodetic(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
+            p = self._smoother.update(p, (msg.vx * 0.01, msg.vy * 0.01, msg.vz * 0.01), now_ns)
             return MavlinkPose("hil_state", p, q, self._t_boot_ns)
         elif source == "simstate" and t == "SIM_STATE":
             self._sim_state_seen = True
@@ -196,7 +230,9 @@ class PoseAssembler:
             if q is None or not all(math.isfinite(v) for v in (lat, lon, msg.alt)):
                 self.invalid += 1
                 return None
-            return MavlinkPose("simstate", self._geodetic(lat, lon, float(msg.alt)), q, self._t_boot_ns)
+            p = self._smoother.update(self._geodetic(lat, lon, float(msg.alt)),
+                                      (float(msg.vn), float(msg.ve), float(msg.vd)), now_ns)
+            return MavlinkPose("simstate", p, q, self._t_boot_ns)
         elif source == "simstate" and t == "SIMSTATE" and not self._sim_state_seen:
             if self._local is None:
                 return None  # no Down yet
@@ -246,7 +282,7 @@ class MavlinkMocapBridge:
         self.cfg = cfg
         self._clock_ns = clock_ns
         self.stats = BridgeStats()
-        self._assembler = PoseAssembler(cfg.source, cfg.auto_wait_s)
+        self._assembler = PoseAssembler(cfg.source, cfg.auto_wait_s, cfg.smooth_tau_s)
         self._min_period_ns = round(0.5e9 / cfg.rate_hz)
         self._last_pub_mono: int | None = None
         self._last_request_mono: int | None = None

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from offboard.config import OffboardConfig
-from offboard.loop import FlightResult
+from offboard.flight_result import FlightResult
 from tools.metrics import scenario_metrics
 
 LAWS = ("lb", "nlb", "ns", "hsc")

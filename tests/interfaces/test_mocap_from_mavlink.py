@@ -226,3 +226,25 @@ def test_cli_command(zenoh_endpoint, capsys):
 def test_cli_rejects_bad_options(capsys):
     assert cli.main(["mocap-from-mavlink", "--mavlink", "udpin:127.0.0.1:1", "--rate", "-1"]) == 2
     assert "rate_hz" in capsys.readouterr().err
+
+
+def test_quantized_ground_truth_is_smoothed_with_the_true_velocity():
+    """SITL truth comes in 1.1 cm steps (lat/lon int32 1e-7 deg), held until the next update: raw, its finite
+    difference jumps between 0 and ~1 m/s at a 0.2 m/s drift; with the true velocity the position is within a few mm
+    of the truth and its difference stays near the true speed."""
+    sm = B.PositionSmoother(0.5)
+    q = 0.011
+    v = 0.2
+    errors, diffs, prev = [], [], None
+    for k in range(1000):  # 100 Hz, 10 s
+        t_ns = k * 10_000_000
+        true_n = v * k * 0.01
+        measured = (round(true_n / q) * q, 0.0, 0.0)
+        p = sm.update(measured, (v, 0.0, 0.0), t_ns)
+        if k > 200:
+            errors.append(abs(p[0] - true_n))
+            diffs.append((p[0] - prev) / 0.01)
+        prev = p[0]
+    assert max(errors) < 0.004
+    assert min(diffs) > 0.15 and max(diffs) < 0.25
+    assert B.PositionSmoother(0.0).update((1.0, 2.0, 3.0), (9.0, 9.0, 9.0), 10) == (1.0, 2.0, 3.0)  # off

@@ -50,3 +50,21 @@ def test_landing_config_is_checked_by_key():
     with pytest.raises(ValueError, match="landing.force_disarm_on_ground must be true or false"):
         config_from_dict({"landing": {"force_disarm_on_ground": 1}})
     assert math.isfinite(LandingConfig().force_disarm_after_s)
+
+
+def test_disarm_steps_hand_over_to_the_autopilot_land_then_force_only_on_the_ground():
+    from offboard.landing import disarm_step
+
+    cfg = LandingConfig(force_disarm_after_s=6.0)
+    kw = {"disarm_ok": False, "disarm_refused": False, "resting": True, "time_in_state_s": 0.5, "cfg": cfg}
+    assert disarm_step(set(), armed=True, **kw) is None  # waiting for the answer
+    refused = disarm_step(set(), armed=True, **(kw | {"disarm_refused": True}))
+    assert refused.name == "autopilot_land" and "refused" in refused.reason  # ArduCopter before land_complete
+    assert disarm_step({"autopilot_land"}, armed=True, **(kw | {"disarm_refused": True})) is None
+    forced = disarm_step({"autopilot_land"}, armed=True, **(kw | {"time_in_state_s": 6.0}))
+    assert forced.name == "forced_disarm"
+    assert disarm_step(set(), armed=True, **(kw | {"time_in_state_s": 9.0, "resting": False})) is None  # airborne
+    assert disarm_step(set(), armed=True, cfg=LandingConfig(force_disarm_on_ground=False),
+                       **{k: v for k, v in kw.items() if k != "cfg"} | {"time_in_state_s": 9.0}) is None
+    assert disarm_step(set(), armed=False, **(kw | {"disarm_ok": True})).name == "disarmed"
+    assert disarm_step({"autopilot_land"}, armed=False, **(kw | {"disarm_ok": True})) is None  # LAND disarmed it

@@ -12,7 +12,8 @@ from controllers.types import PlanarState
 from offboard.command_runner import CommandRunner
 from offboard.flight_state import FlightState
 from offboard.landing import GroundReference
-from offboard.loop import OffboardLoop, RequestEdges
+from offboard.loop import OffboardLoop
+from offboard.request_edges import RequestEdges
 from offboard.ticker import LockstepTicker, RealtimeTicker
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from offboard.loop import FlightResult
+from offboard.flight_result import FlightResult
 from offboard.missions import SetpointMission
 
 LAWS = ("hsc", "lb")
