@@ -85,7 +85,7 @@ class AssistConfig:
     disturbance_bandwidth_rad_s: float = 0.7
     disturbance_max_m_s2: float = 1.0
     attitude_alignment: bool = True
-    attitude_alignment_tau_s: float = 1.0
+    attitude_alignment_tau_s: float = 0.2
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -237,7 +237,7 @@ class AttitudeAlignment:
     fast rotation their difference is timing) and keeps each offset within ``max_offset_rad``.
     """
 
-    def __init__(self, tau_s: float = 1.0, max_rate_rad_s: float = 0.3,
+    def __init__(self, tau_s: float = 0.2, max_rate_rad_s: float = 0.3,
                  max_offset_rad: float = math.radians(10.0)) -> None:
         self.tau_s = float(tau_s)
         self.max_rate = float(max_rate_rad_s)

@@ -26,6 +26,7 @@ SUBCOMMANDS = (
     "report",
     "faults",
     "sitl",
+    "transcript",
 )
 
 

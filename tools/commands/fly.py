@@ -42,6 +42,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--require-signing", action="store_true", help="drop unsigned or badly signed frames")
     p.add_argument("--forward-mocap", action="store_true",
                    help="forward the pose to the autopilot (VISION_POSITION_ESTIMATE on PX4, ODOMETRY on ArduPilot)")
+    p.add_argument("--paper-exact", action="store_true",
+                   help="the laws as published: no take-off controller, hover-thrust learning, disturbance observer "
+                        "or attitude alignment ([assist] enabled = false)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON document")
     p.set_defaults(func=handler)
 
@@ -81,6 +84,8 @@ def build_config(args: argparse.Namespace):
         top["zenoh"] = replace(cfg.zenoh, connect=tuple(args.zenoh_connect), listen=())
     elif args.zenoh_listen:
         top["zenoh"] = replace(cfg.zenoh, listen=tuple(args.zenoh_listen), connect=())
+    if getattr(args, "paper_exact", False):
+        top["assist"] = replace(cfg.assist, enabled=False)
     if args.mission and args.mission != "paper":
         top["mission"] = _mission_config(args.mission)
     elif args.mission == "paper":
