@@ -8,6 +8,10 @@ process is its own; each is stopped (SIGTERM, then SIGKILL) however the flight e
 Ports: the scripts' layouts (ArduCopter: SIMSTATE on udp 14550, ``pvtol fly`` on 14540, a ground station on tcp
 5762; PX4 SIH instance 0: HIL_STATE_QUATERNION on the GCS link to 14550, ``pvtol fly`` on 14540), a free Zenoh port.
 One SITL at a time per machine (PX4 sends every instance's GCS link to 14550).
+
+Priority: the flights are real time, so when the harness may (root, or ``PVTOL_SITL_NICE`` set) it runs the SITL,
+the mocap bridge and the loop at ``nice -10``: on a 2-core machine a test suite running beside them otherwise
+stalled the loop for up to 1.1 s (both staleness failsafes fired).
 """
 
 from __future__ import annotations
@@ -58,6 +62,11 @@ def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def _priority() -> list[str]:
+    nice = os.environ.get("PVTOL_SITL_NICE", "-10" if os.geteuid() == 0 else "")
+    return ["nice", "-n", nice] if nice else []
 
 
 def _child_env(extra: dict | None = None) -> dict:
@@ -128,16 +137,17 @@ def fly_sitl(autopilot: str, controller: str, *, work_dir: str | Path, binaries:
     env = _child_env(binaries.env)
     py = sys.executable
     with ExitStack() as stack:
-        sitl = stack.enter_context(_process(["bash", str(SCRIPTS[autopilot]), str(work / "sitl")],
+        prio = _priority()
+        sitl = stack.enter_context(_process([*prio, "bash", str(SCRIPTS[autopilot]), str(work / "sitl")],
                                             work / "sitl.log", env))
         stack.enter_context(_process(
-            [py, "-m", "tools.cli", "mocap-from-mavlink", "--mavlink", f"udpin:127.0.0.1:{GCS_PORT}", "--source",
+            [*prio, py, "-m", "tools.cli", "mocap-from-mavlink", "--mavlink", f"udpin:127.0.0.1:{GCS_PORT}", "--source",
              MOCAP_SOURCE[autopilot], "--body", "quad", "--zenoh-listen", zenoh_ep, "--rate", "100"],
             work / "mocap.log", env))
         ready = _wait_sitl_ready(autopilot, sitl)
         fly_log = stack.enter_context(open(work / "fly.log", "wb"))
         fly = subprocess.Popen(
-            [py, "-m", "tools.cli", "fly", "--controller", controller, "--autopilot", autopilot, "--mavlink",
+            [*prio, py, "-m", "tools.cli", "fly", "--controller", controller, "--autopilot", autopilot, "--mavlink",
              f"udpin:0.0.0.0:{FLY_PORT}", "--zenoh-connect", zenoh_ep, "--body", "quad", "--json", "--log",
              str(work / "flight.mcap"), *fly_args],
             stdout=subprocess.PIPE, stderr=fly_log, env=env, text=True)
@@ -180,3 +190,18 @@ def _wait_sitl_ready(autopilot: str, sitl: subprocess.Popen) -> dict:
     if sitl.poll() is not None:
         raise RuntimeError(f"{autopilot} SITL exited (code {sitl.returncode})")
     return ready
+
+
+@contextmanager
+def running_sitl(autopilot: str, work_dir: str | Path, binaries: SitlBinaries | None = None):
+    """A SITL started by ``scripts/sitl/`` for as long as the block runs; yields the ``pvtol fly`` port's connection
+    string for a client (``udpin:0.0.0.0:14540``), once the SITL is ready to arm."""
+    binaries = binaries or SitlBinaries.from_env()
+    if (why := binaries.missing(autopilot)) is not None:
+        raise RuntimeError(why)
+    work = Path(work_dir)
+    work.mkdir(parents=True, exist_ok=True)
+    with _process([*_priority(), "bash", str(SCRIPTS[autopilot]), str(work / "sitl")], work / "sitl.log",
+                  _child_env(binaries.env)) as sitl:
+        _wait_sitl_ready(autopilot, sitl)
+        yield f"udpin:0.0.0.0:{FLY_PORT}"

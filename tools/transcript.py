@@ -174,8 +174,10 @@ def record(connstr: str, *, prearm_timeout_s: float = 60.0) -> dict:
         steps["param PVTOL_NO_SUCH"] = probe.param("PVTOL_NO_SUCH")
         wait_prearm(probe, prearm_timeout_s)
         off = af.offboard_mode_params(flavour)
-        steps["offboard without setpoints"] = {"ack": probe.command(M.MAV_CMD_DO_SET_MODE, *off),
-                                               "mode": probe.mode()[0]}
+        ack = probe.command(M.MAV_CMD_DO_SET_MODE, *off)
+        first = probe.mode()[0]
+        probe.collect(2.0)  # no setpoint comes: does the autopilot stay in the mode (PX4 COM_OF_LOSS_T)?
+        steps["offboard without setpoints"] = {"ack": ack, "mode": first, "mode_2s_later": probe.mode()[0]}
         _reset_mode(probe, flavour)
         probe.stream_idle(1.5)
         steps["offboard after 1.5 s of setpoints"] = {"ack": probe.command(M.MAV_CMD_DO_SET_MODE, *off),

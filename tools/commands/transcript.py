@@ -13,7 +13,10 @@ def add_parser(subparsers) -> None:
                     "plain pymavlink client and prints the normalised answers as JSON; --out saves them, --compare "
                     "lists the differences from a saved transcript. Arms the vehicle on the ground: never point it at "
                     "a vehicle with propellers on.")
-    p.add_argument("--mavlink", required=True, metavar="CONNSTR", help="e.g. udpin:0.0.0.0:14540")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--mavlink", metavar="CONNSTR", help="e.g. udpin:0.0.0.0:14540")
+    src.add_argument("--sitl", choices=("ardupilot", "px4"),
+                     help="start that SITL with scripts/sitl/ (binaries: PVTOL_ARDUCOPTER / PVTOL_PX4) and probe it")
     p.add_argument("--out", metavar="FILE.json", help="save the transcript")
     p.add_argument("--compare", metavar="REF.json", help="print the differences from a saved transcript")
     p.add_argument("--prearm-timeout", type=float, default=60.0, metavar="S", help="wait for pre-arm checks")
@@ -25,7 +28,16 @@ def handler(args: argparse.Namespace) -> int:
 
     from tools.transcript import compare, record, save
 
-    transcript = record(args.mavlink, prearm_timeout_s=args.prearm_timeout)
+    if args.sitl:
+        import tempfile
+
+        from tools.sitl import running_sitl
+
+        with tempfile.TemporaryDirectory(prefix="pvtol-transcript-") as tmp, running_sitl(args.sitl, tmp) as conn:
+            transcript = record(conn, prearm_timeout_s=args.prearm_timeout)
+        transcript["connstr"] = f"{args.sitl} SITL (scripts/sitl/), {conn}"
+    else:
+        transcript = record(args.mavlink, prearm_timeout_s=args.prearm_timeout)
     if args.out:
         save(transcript, args.out)
     if args.compare:
