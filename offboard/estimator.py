@@ -42,6 +42,12 @@ autopilot's IMU-rate estimate): ``thetadot = q cos(phi) - r sin(phi)`` (the ZYX 
 rates). As an option (``attitude_source = "mocap"``) they come from the mocap quaternion's Euler pitch, with
 ``thetadot`` from the same constant-velocity Kalman filter (its own noise settings).
 
+Pitch rate filter: ``thetadot`` from ATTITUDE goes through a first-order low-pass at ``thetadot_cutoff_hz`` (10 Hz;
+0 = off), stepped with the samples' own intervals. Why: PX4 SIH's gyro is noisy (0.044 rad/s standard deviation of
+the pitch rate at hover, against ArduCopter SITL's 0.008) and NS feeds ``thetadot`` with gain 1 into saturations
+bounded at 0.15: unfiltered, its torque sat at +-0.15 for 41 % of the mission and it never settled. 10 Hz costs
+16 ms of lag, far inside the laws' time constants.
+
 Samples: the first sample (and the first tracked one after ``reset_gap_s`` without a tracked sample) resets the
 filter (position = measurement, velocity 0 with a large variance, so two samples later it is close to the finite
 difference and then settles). A sample whose capture time is not newer than the last one (duplicate or
@@ -86,6 +92,7 @@ class EstimatorConfig:
     ``initial_velocity_std_mps`` [m/s]: velocity uncertainty after a reset.
     ``reset_gap_s`` [s]: a tracked sample after this long without one resets the filter.
     ``latency_compensation``: predict forward to ``now_s`` in ``estimate``; at most ``max_latency_compensation_s``.
+    ``thetadot_cutoff_hz``: low-pass of the MAVLink pitch rate (module docstring; 0 = off).
     """
 
     attitude_source: str = "mavlink"
@@ -97,6 +104,7 @@ class EstimatorConfig:
     reset_gap_s: float = 0.5
     latency_compensation: bool = False
     max_latency_compensation_s: float = 0.05
+    thetadot_cutoff_hz: float = 10.0
 
     def __post_init__(self) -> None:
         _require(self.attitude_source in ATTITUDE_SOURCES, "attitude_source", f"must be one of {ATTITUDE_SOURCES}",
@@ -106,6 +114,9 @@ class EstimatorConfig:
             _positive(name, getattr(self, name))
         _require(isinstance(self.latency_compensation, bool), "latency_compensation", "must be a bool",
                  self.latency_compensation)
+        c = self.thetadot_cutoff_hz
+        _require(not isinstance(c, bool) and isinstance(c, int | float) and math.isfinite(c) and 0 <= c <= 1000,
+                 "thetadot_cutoff_hz", "must be a number in [0, 1000] (0 = off)", c)
 
 
 class ConstantVelocityKalman:
@@ -301,6 +312,13 @@ class PlanarEstimator:
         if not all(math.isfinite(v) for v in values):
             raise ValueError(f"ATTITUDE values must be finite, got {values!r}")
         thetadot = pitchspeed * math.cos(roll) - yawspeed * math.sin(roll)
+        cutoff = self.config.thetadot_cutoff_hz
+        if cutoff > 0 and self._att is not None and t_s > self._att[4]:
+            dt = t_s - self._att[4]
+            k = dt / (dt + 1.0 / (2.0 * math.pi * cutoff))
+            thetadot = self._att[3] + k * (thetadot - self._att[3])
+        elif cutoff > 0 and self._att is not None and t_s <= self._att[4]:
+            thetadot = self._att[3]  # a repeated or older sample moves nothing
         self._att = (float(roll), float(pitch), float(yaw), thetadot, float(t_s))
 
     # --------------------------------------------------------------------------------------------------- output

@@ -151,7 +151,7 @@ def test_flight_line_projection_lateral_offset_and_rate():
 
 
 def test_mavlink_attitude_gives_euler_pitch_rate():
-    est = PlanarEstimator()
+    est = PlanarEstimator(EstimatorConfig(thetadot_cutoff_hz=0.0))
     est.update_mocap(0.0, (0.0, 0.0, 0.0))
     assert not est.ready and est.estimate() is None  # no ATTITUDE yet
     est.update_attitude(1.0, 0.3, 0.1, 0.0, 9.0, 1.0, 0.5)
@@ -165,6 +165,30 @@ def test_mavlink_attitude_gives_euler_pitch_rate():
     assert e.state.theta == 0.1  # theta still from ATTITUDE
     with pytest.raises(ValueError):
         est.update_attitude(1.0, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def test_pitch_rate_low_pass_cuts_gyro_noise_for_a_small_lag():
+    """PX4 SIH's pitch rate at hover: 0.044 rad/s of noise (ArduCopter SITL 0.008). At 250 Hz the 10 Hz low-pass
+    leaves about a third of it, and follows a 1 rad/s^2 ramp 16 ms (1 / (2 pi 10 Hz)) behind."""
+    rng = np.random.default_rng(1)
+    raw = PlanarEstimator(EstimatorConfig(thetadot_cutoff_hz=0.0))
+    filt = PlanarEstimator()
+    for est in (raw, filt):
+        est.update_mocap(0.0, (0.0, 0.0, 0.0))
+    out_raw, out_filt = [], []
+    for k in range(2500):
+        q = 0.044 * rng.standard_normal()
+        for est, out in ((raw, out_raw), (filt, out_filt)):
+            est.update_attitude(k * 0.004, 0.0, 0.0, 0.0, 0.0, q, 0.0)
+            out.append(est.estimate().state.thetadot)
+    assert np.std(out_raw) == pytest.approx(0.044, rel=0.1)
+    assert np.std(out_filt[100:]) < 0.4 * np.std(out_raw)
+    ramp = PlanarEstimator()
+    ramp.update_mocap(0.0, (0.0, 0.0, 0.0))
+    for k in range(500):
+        ramp.update_attitude(k * 0.004, 0.0, 0.0, 0.0, 0.0, k * 0.004, 0.0)  # q = t [rad/s]
+    lag = 499 * 0.004 - ramp.estimate().state.thetadot
+    assert lag == pytest.approx(1.0 / (2 * math.pi * 10.0), rel=0.15)
 
 
 def test_mocap_attitude_source_filters_pitch_rate():
