@@ -9,7 +9,8 @@ simulated vehicle honest without a SITL binary.
 What the script asks, in order (``STEPS``): the heartbeat; which telemetry comes unasked; SET_MESSAGE_INTERVAL for
 the streams the loop needs (and an absurdly fast one: is it capped?); the parameters the loop reads; a parameter
 that does not exist; the offboard mode without a setpoint stream; after 1.5 s of idle setpoints, the offboard mode,
-arming in it, the landed state at thrust 0 on the ground, disarming; the autopilot's LAND mode. Each step records
+arming in it, the landed state at thrust 0 on the ground, what the autopilot does when the setpoints stop (offboard
+loss), disarming; the autopilot's LAND mode. Each step records
 ACK results by name, rates as classes (``none``, ``<1 Hz``, ``~N Hz`` rounded), parameter values and types, and the
 mode the heartbeat shows: what a client acts on, not timings to the millisecond.
 """
@@ -187,6 +188,10 @@ def record(connstr: str, *, prearm_timeout_s: float = 60.0) -> dict:
                                     "armed": probe.mode()[1]}
         probe.stream_idle(3.0)
         steps["armed on the ground at thrust 0"] = {"landed_state": probe.landed_state(1.0), "armed": probe.mode()[1]}
+        probe.collect(3.5)  # the setpoints stop: PX4 COM_OF_LOSS_T (1 s), ArduPilot GUID_TIMEOUT (3 s)
+        mode, armed = probe.mode()
+        steps["setpoints stop for 3.5 s, armed on the ground"] = {"mode": mode, "armed": armed}
+        probe.stream_idle(0.5)
         steps["disarm on the ground"] = {"ack": probe.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0.0),
                                          "armed": probe.mode()[1]}
         land = af.land_mode_params(flavour)
