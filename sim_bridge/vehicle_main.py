@@ -35,7 +35,6 @@ import math
 import threading
 import time
 
-from interfaces.frames import ned_from_planar, quat_conjugate, quat_from_euler, rotate
 from interfaces.mavlink import mavlink
 from interfaces.zenoh_session import open_session, wait_for_subscribers
 from sim_bridge.config import VehicleConfig
@@ -43,6 +42,7 @@ from sim_bridge.lockstep import LockstepSync
 from sim_bridge.mavlink_endpoint import MavlinkEndpoint
 from sim_bridge.setpoints import decode_attitude_target
 from sim_bridge.telemetry import RateScheduler
+from sim_bridge.telemetry_messages import LK_POSE_SEQ_NAME, LK_POSE_SEQ_WIRE, STREAM_IDS, TelemetryMessages
 from sim_bridge.vehicle_sim import VehicleSim
 
 try:  # the mocap engineer's module; the vehicle runs without mocap if it is missing
@@ -50,50 +50,20 @@ try:  # the mocap engineer's module; the vehicle runs without mocap if it is mis
 except ImportError:  # pragma: no cover
     MocapEmulator = None
 
-__all__ = ["SimVehicle", "run", "STREAM_IDS"]
+__all__ = ["SimVehicle", "run", "STREAM_IDS", "LK_POSE_SEQ_NAME", "LK_POSE_SEQ_WIRE"]
 
 log = logging.getLogger("sim_bridge.vehicle")
 
 M = mavlink
 ID_HEARTBEAT = M.MAVLINK_MSG_ID_HEARTBEAT
 ID_ATTITUDE = M.MAVLINK_MSG_ID_ATTITUDE
-ID_ATTITUDE_QUATERNION = M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
-ID_LOCAL_POSITION_NED = M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
-ID_ATTITUDE_TARGET = M.MAVLINK_MSG_ID_ATTITUDE_TARGET
-ID_HIGHRES_IMU = M.MAVLINK_MSG_ID_HIGHRES_IMU
-ID_SYS_STATUS = M.MAVLINK_MSG_ID_SYS_STATUS
-ID_EXTENDED_SYS_STATE = M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 ID_AUTOPILOT_VERSION = M.MAVLINK_MSG_ID_AUTOPILOT_VERSION
 ID_MESSAGE_INTERVAL = M.MAVLINK_MSG_ID_MESSAGE_INTERVAL
 
-STREAM_IDS = {
-    "heartbeat_hz": (ID_HEARTBEAT, "HEARTBEAT"),
-    "sys_status_hz": (ID_SYS_STATUS, "SYS_STATUS"),
-    "extended_sys_state_hz": (ID_EXTENDED_SYS_STATE, "EXTENDED_SYS_STATE"),
-    "local_position_ned_hz": (ID_LOCAL_POSITION_NED, "LOCAL_POSITION_NED"),
-    "attitude_target_hz": (ID_ATTITUDE_TARGET, "ATTITUDE_TARGET"),
-    "highres_imu_hz": (ID_HIGHRES_IMU, "HIGHRES_IMU"),
-    "attitude_quaternion_hz": (ID_ATTITUDE_QUATERNION, "ATTITUDE_QUATERNION"),
-    "attitude_hz": (ID_ATTITUDE, "ATTITUDE"),
-}
-"""Telemetry streams in emission order at a sync point (ATTITUDE, the sync message, last)."""
-
-_SENSORS = (
-    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | M.MAV_SYS_STATUS_SENSOR_BATTERY
-)
 _STATUSTEXT_MIN_INTERVAL_S = 1.0
 _NEVER = 1 << 62
 MAX_INTERVAL_US = 2**31 - 1
 """Largest message interval the vehicle accepts (MESSAGE_INTERVAL.interval_us is an int32)."""
-LK_POSE_SEQ_NAME = "lk_pose_seq"
-LK_POSE_SEQ_WIRE = LK_POSE_SEQ_NAME.encode()[:10]
-"""docs/contracts.md names it "lk_pose_seq", but NAMED_VALUE_INT.name is char[10]: the wire carries "lk_pose_se"."""
 UNSIGNED_ACCEPTED = {
     # PX4 src/modules/mavlink/mavlink_sign_control.cpp, unsigned_messages[]
     "px4": (M.MAVLINK_MSG_ID_RADIO_STATUS, M.MAVLINK_MSG_ID_ADSB_VEHICLE, M.MAVLINK_MSG_ID_COLLISION),
@@ -161,16 +131,6 @@ class SimVehicle:
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
         }
-        self._builders = {
-            ID_HEARTBEAT: self._msg_heartbeat,
-            ID_ATTITUDE: self._msg_attitude,
-            ID_ATTITUDE_QUATERNION: self._msg_attitude_quaternion,
-            ID_LOCAL_POSITION_NED: self._msg_local_position_ned,
-            ID_ATTITUDE_TARGET: self._msg_attitude_target,
-            ID_HIGHRES_IMU: self._msg_highres_imu,
-            ID_SYS_STATUS: self._msg_sys_status,
-            ID_EXTENDED_SYS_STATE: self._msg_extended_sys_state,
-        }
         try:
             m = cfg.mavlink
             self.endpoint = MavlinkEndpoint(
@@ -192,10 +152,12 @@ class SimVehicle:
             raise
         if self.lockstep:
             self.endpoint.spin_s = cfg.lockstep.spin_s
-        self._enc = enc = self.endpoint.encoder
-        # the per-sync-point messages are built once and refilled (pymavlink packs from the attributes)
-        self._att_msg = enc.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        self._nvi_msg = enc.named_value_int_encode(0, LK_POSE_SEQ_WIRE, -1)
+        self._enc = self.endpoint.encoder
+        self.messages = tm = TelemetryMessages(self)
+        self._builders = tm.builders
+        self._msg_heartbeat = tm.heartbeat
+        self._msg_attitude = tm.attitude
+        self._msg_lk_seq = tm.lk_seq
 
     def _fresh_streams(self) -> tuple[RateScheduler, LockstepSync]:
         """Stream rates and lockstep state as at boot (the config's defaults, nothing asked, no answer seen)."""
@@ -580,129 +542,6 @@ class SimVehicle:
         self.counters["statustext"] += 1
         self.endpoint.send(self._enc.statustext_encode(severity, text.encode("ascii", "replace")[:50]))
 
-    def _msg_lk_seq(self, t_ms: int):
-        m = self._nvi_msg
-        m.time_boot_ms = t_ms & 0xFFFFFFFF
-        m.value = self.mocap.last_seq if self.mocap is not None else -1
-        return m
-
-    def _msg_heartbeat(self):
-        ap = self.autopilot
-        return self._enc.heartbeat_encode(
-            M.MAV_TYPE_QUADROTOR, self.flavour.autopilot, ap.base_mode(), ap.custom_mode(), ap.system_status(), 3
-        )
-
-    def _msg_attitude(self):
-        sim = self.sim
-        m = self._att_msg
-        m.time_boot_ms = (sim.t_ns // 1_000_000) & 0xFFFFFFFF
-        if sim._delayed is None:
-            roll, pitch, yaw_off, rate = sim.est
-        else:
-            v = sim._delayed
-            roll, pitch, yaw_off, rate = v.roll, v.pitch, v.yaw_off, v.rate
-        m.roll = roll
-        m.pitch = pitch
-        m.yaw = math.remainder(sim.psi_line + yaw_off, math.tau) if yaw_off else sim.yaw_line
-        m.pitchspeed = rate
-        return m
-
-    def _quat(self, v) -> tuple[float, float, float, float]:
-        return quat_from_euler(v.roll, v.pitch, self.sim.psi_line + v.yaw_off)
-
-    def _msg_attitude_quaternion(self):
-        sim = self.sim
-        v = sim.telemetry_view()
-        return self._enc.attitude_quaternion_encode(
-            (sim.t_ns // 1_000_000) & 0xFFFFFFFF, *self._quat(v), 0.0, v.rate, 0.0, [0.0, 0.0, 0.0, 0.0]
-        )
-
-    def _msg_local_position_ned(self):
-        sim = self.sim
-        v = sim.telemetry_view()
-        nx, ny, nz = sim.estimator.position_noise()
-        n, e, d = ned_from_planar(v.x, 0.0, v.z, sim.psi_line)
-        vn, ve, vd = ned_from_planar(v.xd, 0.0, v.zd, sim.psi_line)
-        return self._enc.local_position_ned_encode(
-            (sim.t_ns // 1_000_000) & 0xFFFFFFFF, n + nx, e + ny, d + nz, vn, ve, vd
-        )
-
-    def _msg_attitude_target(self):
-        sim = self.sim
-        ap = self.autopilot
-        t_ms = (sim.t_ns // 1_000_000) & 0xFFFFFFFF
-        sp = ap.setpoint
-        d = ap.demand
-        if ap.armed and ap.mode.behaviour == "offboard" and sp is not None and d.motors_on:
-            return self._enc.attitude_target_encode(
-                t_ms, sp.type_mask, list(sp.q), sp.rates[0], sp.rates[1], sp.rates[2], sim.thrust_cmd
-            )
-        q = list(quat_from_euler(0.0, d.theta_sp if d.motors_on else 0.0, sim.psi_line))
-        return self._enc.attitude_target_encode(t_ms, 7, q, 0.0, 0.0, 0.0, sim.thrust_cmd)
-
-    def _msg_highres_imu(self):
-        sim = self.sim
-        v = sim.telemetry_view()
-        g = sim.airframe.params.g
-        # specific force (what an accelerometer reads) in NED, rotated into the body frame of the estimate
-        f_ned = ned_from_planar(v.xdd, 0.0, v.zdd + g, sim.psi_line)
-        q = self._quat(v)
-        ax, ay, az = rotate(quat_conjugate(q), f_ned)
-        return self._enc.highres_imu_encode(
-            (sim.t_ns // 1000) & 0xFFFFFFFFFFFFFFFF,
-            ax,
-            ay,
-            az,
-            0.0,
-            v.rate,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            1013.25,
-            0.0,
-            v.z,
-            20.0,
-            0b111111,
-        )
-
-    def _msg_sys_status(self):
-        b = self.sim.battery
-        health = _SENSORS if not b.critical else _SENSORS & ~M.MAV_SYS_STATUS_SENSOR_BATTERY
-        return self._enc.sys_status_encode(
-            _SENSORS,
-            _SENSORS,
-            health,
-            100,
-            int(b.voltage_v * 1000),
-            int(b.current_a * 100),
-            int(round(b.remaining * 100)),
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-        )
-
-    def _msg_extended_sys_state(self):
-        return self._enc.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, self.autopilot.landed_state())
-
-    def _msg_autopilot_version(self):
-        return self._enc.autopilot_version_encode(
-            self.flavour.capabilities,
-            0x01000000 if self.flavour.name == "px4" else 0x04050000,
-            0,
-            0,
-            0,
-            [0] * 8,
-            [0] * 8,
-            [0] * 8,
-            0,
-            0,
-            0x5049564F5400 + self.sysid,
-        )
-
     # -- incoming ---------------------------------------------------------------------------------------------------
     def _handle(self, m) -> None:
         h = self._handlers.get(m.get_msgId())
@@ -790,7 +629,7 @@ class SimVehicle:
         elif command == M.MAV_CMD_REQUEST_MESSAGE:
             result, after = self._request_message(p[0], p[1])
         elif command == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            result, after = M.MAV_RESULT_ACCEPTED, self._msg_autopilot_version()
+            result, after = M.MAV_RESULT_ACCEPTED, self.messages.autopilot_version()
         else:
             self.counters["commands_unsupported"] += 1
         self._ack(m, command, result)
@@ -822,7 +661,7 @@ class SimVehicle:
         if mid in self._builders:
             return M.MAV_RESULT_ACCEPTED, self._builders[mid]()
         if mid == ID_AUTOPILOT_VERSION:
-            return M.MAV_RESULT_ACCEPTED, self._msg_autopilot_version()
+            return M.MAV_RESULT_ACCEPTED, self.messages.autopilot_version()
         if mid == ID_MESSAGE_INTERVAL and math.isfinite(p2):
             target = int(p2)
             return M.MAV_RESULT_ACCEPTED, self._enc.message_interval_encode(
