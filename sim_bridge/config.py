@@ -322,23 +322,37 @@ class AirframeConfig:
         return self.inertia_kgm2 if self.tuned_inertia_kgm2 is None else self.tuned_inertia_kgm2
 
 
+TELEMETRY_DEFAULTS = ("autopilot", "always_on")
+
+
 @dataclass(frozen=True, slots=True)
 class TelemetryConfig:
-    """Default stream rates [Hz] (0 = off until a client asks with SET_MESSAGE_INTERVAL)."""
+    """Stream rates at boot [Hz] (0 = off until a client asks with SET_MESSAGE_INTERVAL).
 
-    heartbeat_hz: float = 1.0
-    attitude_hz: float = 100.0
-    attitude_quaternion_hz: float = 100.0
-    local_position_ned_hz: float = 30.0
-    attitude_target_hz: float = 10.0
-    highres_imu_hz: float = 0.0
-    sys_status_hz: float = 1.0
-    extended_sys_state_hz: float = 5.0
+    ``defaults = "autopilot"``: what the flavour's autopilot sends unasked on this link (``sim_bridge.streams``:
+    PX4's onboard-link list; ArduPilot Copter only the HEARTBEAT, plus its ``MAV1_*`` group rates); ``"always_on"``:
+    this vehicle's old defaults (ATTITUDE 100, ATTITUDE_QUATERNION 100, LOCAL_POSITION_NED 30, ATTITUDE_TARGET 10,
+    SYS_STATUS 1, EXTENDED_SYS_STATE 5 Hz). A rate given here overrides either. In lockstep ATTITUDE is the sync
+    message: it is on from boot at ``attitude_hz`` (100 Hz when absent) whatever the defaults say.
+    """
+
+    defaults: str = "autopilot"
+    heartbeat_hz: float | None = None
+    attitude_hz: float | None = None
+    attitude_quaternion_hz: float | None = None
+    local_position_ned_hz: float | None = None
+    attitude_target_hz: float | None = None
+    highres_imu_hz: float | None = None
+    sys_status_hz: float | None = None
+    extended_sys_state_hz: float | None = None
 
     def __post_init__(self) -> None:
+        if self.defaults not in TELEMETRY_DEFAULTS:
+            raise ValueError(f"defaults must be one of {', '.join(TELEMETRY_DEFAULTS)}, got {self.defaults!r}")
         for f in fields(self):
-            _num(self, f.name, lo=0, hi=10_000)
-        if self.attitude_hz <= 0:
+            if f.name != "defaults" and getattr(self, f.name) is not None:
+                _num(self, f.name, lo=0, hi=10_000)
+        if self.attitude_hz is not None and self.attitude_hz <= 0:
             raise ValueError("attitude_hz must be > 0 (ATTITUDE is the lockstep sync message)")
 
 

@@ -5,7 +5,8 @@ PX4: ``MPC_THR_HOVER`` (hover thrust the autopilot believes, REAL32), ``COM_OF_L
 ``COM_DISARM_PRFLT`` (auto-disarm delays after landing / without take-off [s], < 0 disables).
 ArduPilot: ``MOT_THST_HOVER`` (REAL32), ``GUID_TIMEOUT`` [s], ``GUID_OPTIONS`` (INT32 bitmask; bit 3 = thrust is
 thrust), ``LAND_SPEED`` [cm/s] (INT16), ``WPNAV_SPEED_UP`` / ``WPNAV_SPEED_DN`` [cm/s] (scale of the
-thrust-as-climb-rate reading), ``DISARM_DELAY`` [s] (INT8, 0 disables).
+thrust-as-climb-rate reading), ``DISARM_DELAY`` [s] (INT8, 0 disables), ``MAV1_EXT_STAT`` / ``MAV1_POSITION`` /
+``MAV1_EXTRA1`` (INT16 stream group rates [Hz] at boot, 0 as on Copter; ``sim_bridge.streams``).
 
 Deviations from the real defaults, on purpose: ``COM_OBL_RC_ACT`` defaults to 4 (Land) instead of PX4's 0
 (Position), which needs RC and a position estimate this vehicle does not have; the hover parameters default to the
@@ -66,6 +67,11 @@ ARDUPILOT_PARAMS = (
     ParamDef("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0, "climb rate at thrust 1.0 (climb-rate reading) [cm/s]"),
     ParamDef("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0, "descent rate at thrust 0.0 (climb-rate reading) [cm/s]"),
     ParamDef("DISARM_DELAY", INT8, 10, 0, 127, "auto-disarm delay on the ground [s], 0 off"),
+    # GCS_MAVLink_Parameters.cpp: stream group rates of the first MAVLink link (SERIAL0), AP_Int16 [Hz], 0 for
+    # Copter (AP_MAV_DEFAULT_STREAM_RATE_*), read at boot (@RebootRequired); REQUEST_DATA_STREAM sets them.
+    ParamDef("MAV1_EXT_STAT", INT16, 0, 0, 32767, "EXTENDED_STATUS group rate (SYS_STATUS) at boot [Hz]"),
+    ParamDef("MAV1_POSITION", INT16, 0, 0, 32767, "POSITION group rate (LOCAL_POSITION_NED) at boot [Hz]"),
+    ParamDef("MAV1_EXTRA1", INT16, 0, 0, 32767, "EXTRA1 group rate (ATTITUDE) at boot [Hz]"),
 )
 
 _DEFS = {"px4": PX4_PARAMS, "ardupilot": ARDUPILOT_PARAMS}

@@ -41,6 +41,7 @@ from sim_bridge.config import VehicleConfig
 from sim_bridge.lockstep import LockstepSync
 from sim_bridge.mavlink_endpoint import MavlinkEndpoint
 from sim_bridge.setpoints import decode_attitude_target
+from sim_bridge.streams import StreamControl
 from sim_bridge.telemetry import RateScheduler
 from sim_bridge.telemetry_messages import LK_POSE_SEQ_NAME, LK_POSE_SEQ_WIRE, STREAM_IDS, TelemetryMessages
 from sim_bridge.vehicle_sim import VehicleSim
@@ -62,8 +63,6 @@ ID_MESSAGE_INTERVAL = M.MAVLINK_MSG_ID_MESSAGE_INTERVAL
 
 _STATUSTEXT_MIN_INTERVAL_S = 1.0
 _NEVER = 1 << 62
-MAX_INTERVAL_US = 2**31 - 1
-"""Largest message interval the vehicle accepts (MESSAGE_INTERVAL.interval_us is an int32)."""
 UNSIGNED_ACCEPTED = {
     # PX4 src/modules/mavlink/mavlink_sign_control.cpp, unsigned_messages[]
     "px4": (M.MAVLINK_MSG_ID_RADIO_STATUS, M.MAVLINK_MSG_ID_ADSB_VEHICLE, M.MAVLINK_MSG_ID_COLLISION),
@@ -130,6 +129,7 @@ class SimVehicle:
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
+            M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_request_data_stream,
         }
         try:
             m = cfg.mavlink
@@ -160,13 +160,13 @@ class SimVehicle:
         self._msg_lk_seq = tm.lk_seq
 
     def _fresh_streams(self) -> tuple[RateScheduler, LockstepSync]:
-        """Stream rates and lockstep state as at boot (the config's defaults, nothing asked, no answer seen)."""
+        """Stream rates and lockstep state as at boot (the flavour's defaults, nothing asked, no answer seen)."""
         cfg = self.cfg
-        defaults = {mid: (name, getattr(cfg.telemetry, key)) for key, (mid, name) in STREAM_IDS.items()}
-        scheduler = RateScheduler(
-            defaults, min_interval_ns=max(self.sim.dt_ns, 1_000_000 if self.lockstep else 0), sync_id=ID_ATTITUDE
+        self.streams = StreamControl(
+            cfg, self.sim.params, min_interval_ns=max(self.sim.dt_ns, 1_000_000 if self.lockstep else 0),
+            lockstep=self.lockstep, on_text=lambda sev, text: self.autopilot.events.append((sev, text[:50])),
         )
-        return scheduler, LockstepSync(cfg.lockstep.timeout_s, cfg.lockstep.resend_s)
+        return self.streams.scheduler, LockstepSync(cfg.lockstep.timeout_s, cfg.lockstep.resend_s)
 
     def _open_mocap(self) -> None:
         cfg = self.cfg
@@ -621,7 +621,7 @@ class SimVehicle:
         elif command == M.MAV_CMD_NAV_LAND:
             result = ap.command_mode(sim.t, f.land_mode, f.mode_rejected)
         elif command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result = self._set_interval(p[0], p[1])
+            result = self.streams.set_message_interval(p[0], p[1], sim.t_ns)
         elif command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
             mid = int(p[0]) if math.isfinite(p[0]) else -1
             result = M.MAV_RESULT_ACCEPTED
@@ -638,22 +638,6 @@ class SimVehicle:
         if ap.events and not self.lockstep:
             self._flush_events()
 
-    def _set_interval(self, msg_id: float, interval_us: float) -> int:
-        if not (math.isfinite(msg_id) and math.isfinite(interval_us)):
-            return M.MAV_RESULT_DENIED
-        mid = int(msg_id)
-        if mid not in self.scheduler:
-            return M.MAV_RESULT_DENIED
-        if interval_us > MAX_INTERVAL_US:
-            # MESSAGE_INTERVAL reports it as int32: a larger one could not be answered (found by fuzzing).
-            return M.MAV_RESULT_DENIED
-        if self.lockstep and mid == ID_ATTITUDE and interval_us < 0:
-            log.warning("refusing to disable ATTITUDE: it is the lockstep sync message")
-            return M.MAV_RESULT_DENIED
-        self.scheduler.set_interval(mid, interval_us, self.sim.t_ns)
-        log.info("stream %d interval set to %d us", mid, self.scheduler.interval_us(mid))
-        return M.MAV_RESULT_ACCEPTED
-
     def _request_message(self, msg_id: float, p2: float):
         if not math.isfinite(msg_id):
             return M.MAV_RESULT_DENIED, None
@@ -668,6 +652,10 @@ class SimVehicle:
                 target & 0xFFFF, self.scheduler.interval_us(target)
             )
         return M.MAV_RESULT_DENIED, None
+
+    def _on_request_data_stream(self, m) -> None:
+        if self._for_us(m):
+            self.streams.request_data_stream(m.req_stream_id, m.req_message_rate, m.start_stop, self.sim.t_ns)
 
     def _on_set_mode(self, m) -> None:
         if m.target_system not in (0, self.sysid):

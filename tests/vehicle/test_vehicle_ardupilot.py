@@ -40,6 +40,8 @@ def test_ardupilot_modes_climb_rate_and_thrust_semantics_timeout_land(ardupilot)
     vehicle, c = ardupilot
     drv = LockstepDriver(c)
     drv.step(lambda t: None)
+    # ArduPilot streams only HEARTBEAT until asked (every MAV1_* rate is 0): a client asks for what it reads
+    assert c.set_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50) == M.MAV_RESULT_ACCEPTED
     hb = c.seen.heartbeat
     assert hb.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.type == M.MAV_TYPE_QUADROTOR
     assert hb.custom_mode == 0 and c.mode_name(hb) == "STABILIZE"

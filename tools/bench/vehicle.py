@@ -141,6 +141,7 @@ def _bench_physics(steps: int, batch: int, autopilot: str) -> dict:
 def _bench_telemetry(messages: int, autopilot: str) -> dict:
     from interfaces.mavlink import mavlink
     from sim_bridge.config import VehicleConfig
+    from sim_bridge.streams import boot_rates_hz
     from sim_bridge.vehicle_main import STREAM_IDS, SimVehicle
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -171,7 +172,8 @@ def _bench_telemetry(messages: int, autopilot: str) -> dict:
                 _drain(sink)
             per[name] = _stats(samples)
         # default-rate mix: what one simulated second of default telemetry costs
-        rates = {name: getattr(cfg.telemetry, key) for key, (_mid, name) in STREAM_IDS.items()}
+        boot = boot_rates_hz(cfg, v.params, lockstep=False)
+        rates = {name: boot[key] for key, (_mid, name) in STREAM_IDS.items()}
         mix_us = sum(rates[name] * per[name]["median_us"] for name in per)
         # same-run baseline: bare pymavlink encode + pack + sendto
         mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
