@@ -16,8 +16,11 @@ On top of the plant (which has no ground), ground contact at altitude ``z = 0``:
 - touchdown: a step that ends below the ground puts the vehicle back on it at rest; the touchdown speed is recorded
   (``last_impact_speed_m_s``) so the vehicle can report a hard landing.
 
-``thrust_to_force`` turns a normalized collective thrust into the force the motors make, through the airframe's
-*true* hover thrust (``force = thrust / hover_thrust * m g``), which the autopilot's hover parameter may not match.
+``actuator_to_force`` turns the autopilot's collective motor command into the force the motors make, through the
+motors' true curve (``sim_bridge.thrust_curve.MotorCurve``, full force ``m g / hover_thrust``); ``thrust_to_force``
+is the linear map through the airframe's *true* hover thrust (``force = thrust / hover_thrust * m g``), which is what
+the curve gives when the autopilot's linearisation matches the motors. The autopilot's hover parameter need not match
+either (it does not on the real SITLs).
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import math
 from collections.abc import Sequence
 
 from sim_bridge.plant import PlantParams
+from sim_bridge.thrust_curve import MotorCurve
 
 __all__ = ["Airframe"]
 
@@ -39,6 +43,7 @@ class Airframe:
         "params",
         "hover_thrust",
         "force_per_thrust_n",
+        "motor",
         "_m",
         "_J",
         "_l",
@@ -72,7 +77,9 @@ class Airframe:
         hover_thrust: float,
         state: Sequence[float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         motor_forces: tuple[float, float] = (0.0, 0.0),
+        motor_curve: tuple[float, float, float] = (0.0, 0.0, 1.0),
     ) -> None:
+        """``motor_curve``: the motors' true (expo, spin_min, spin_max); the default is linear (PX4 SIH)."""
         if not isinstance(params, PlantParams):
             raise ValueError(f"params must be a PlantParams, got {type(params).__name__}")
         if not (0.0 < hover_thrust < 1.0):
@@ -84,6 +91,8 @@ class Airframe:
         self.hover_thrust = float(hover_thrust)
         self.force_per_thrust_n = params.m * params.g / self.hover_thrust
         """Force [N] of normalized thrust 1.0 (linear thrust model through the true hover thrust)."""
+        self.motor = MotorCurve(*motor_curve, self.force_per_thrust_n)
+        """The motors' actuator -> collective force map."""
         self._m = params.m
         self._J = params.J
         self._l = params.l
@@ -116,6 +125,10 @@ class Airframe:
 
     def thrust_to_force(self, thrust: float) -> float:
         return thrust * self.force_per_thrust_n
+
+    def actuator_to_force(self, actuator: float) -> float:
+        """Collective force [N] of a motor command in [0, 1] (the motors' true curve)."""
+        return self.motor.force(actuator)
 
     def accelerations(self) -> tuple[float, float, float]:
         """``(xdd, zdd, thetadd)`` now (zero while resting on the ground), e.g. for an emulated IMU."""

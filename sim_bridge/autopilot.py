@@ -42,6 +42,7 @@ from interfaces.mavlink import mavlink
 from sim_bridge.flavours import PX4, Flavour, ModeDef
 from sim_bridge.params import ParamTable
 from sim_bridge.setpoints import OffboardSetpoint
+from sim_bridge.thrust_curve import ardupilot_actuator, px4_actuator
 from sim_bridge.vertical_control import ClimbRateController, VerticalControlParams
 
 __all__ = ["Autopilot", "Demand", "EmulationParams"]
@@ -154,6 +155,7 @@ class Autopilot:
             self._obl_action = int(p.get("COM_OBL_RC_ACT"))
             self._disarm_land = float(p.get("COM_DISARM_LAND"))
             self._disarm_prflt = float(p.get("COM_DISARM_PRFLT"))
+            self._thr_mdl_fac = float(p.get("THR_MDL_FAC"))
             self._thrust_as_thrust = True
             self._speed_up = self._speed_dn = 0.0
             self._disarm_delay = -1.0
@@ -166,6 +168,19 @@ class Autopilot:
             self._disarm_delay = d if d > 0 else -1.0
             self._obl_action = 0
             self._disarm_land = self._disarm_prflt = -1.0
+            self._mot_expo = float(p.get("MOT_THST_EXPO"))
+            self._spin_min = float(p.get("MOT_SPIN_MIN"))
+            self._spin_max = float(p.get("MOT_SPIN_MAX"))
+
+    def actuator(self, thrust: float) -> float:
+        """The collective motor command [0, 1] for a thrust demand: the flavour's thrust linearisation
+        (``sim_bridge.thrust_curve``: ArduPilot ``Thrust_Linearization::thrust_to_actuator`` with MOT_THST_EXPO,
+        MOT_SPIN_MIN, MOT_SPIN_MAX; PX4 ``FunctionMotors::updateValues`` with THR_MDL_FAC)."""
+        if self.params.version != self._pversion:
+            self._load_params()
+        if self.flavour is PX4:
+            return px4_actuator(thrust, self._thr_mdl_fac)
+        return ardupilot_actuator(thrust, self._mot_expo, self._spin_min, self._spin_max)
 
     @property
     def hover_thrust_param(self) -> float:

@@ -249,13 +249,28 @@ class LockstepConfig:
         _num(self, "spin_s", lo=0, hi=0.1)
 
 
+AIRFRAME_DEFAULTS = {
+    # PX4 SIH (sih_params.c, sih.cpp generate_force_and_torques): T = SIH_T_MAX (5 N) x u per motor, linear; the
+    # hover thrust is m g / (4 x 5 N) (0.4905 for 1 kg), computed from mass_kg and g_m_s2.
+    "px4": {"hover_thrust": None, "motor_thrust_expo": 0.0, "motor_spin_min": 0.0, "motor_spin_max": 1.0},
+    # ArduPilot SITL quad (SIM_Frame.h default_model: propExpo 0.65, spin_min 0.15, spin_max 0.95;
+    # SIM_Motor.cpp calc_thrust): hovers at thrust ~0.367 (CTUN.ThO measured on the real SITL).
+    "ardupilot": {"hover_thrust": 0.367, "motor_thrust_expo": 0.65, "motor_spin_min": 0.15, "motor_spin_max": 0.95},
+}
+"""Per-flavour defaults of the ``[airframe]`` keys that are absent (None): the real simulators' airframes."""
+SIH_T_MAX_N = 5.0
+"""PX4 SIH_T_MAX: thrust of one motor at full command [N] (4 motors)."""
+
+
 @dataclass(frozen=True, slots=True)
 class AirframeConfig:
-    """The physical vehicle (the plant's parameters, ``sim_bridge.plant.PlantParams``) and its true hover thrust.
+    """The physical vehicle (the plant's parameters, ``sim_bridge.plant.PlantParams``), its true hover thrust and
+    its motors' thrust curve (``sim_bridge.thrust_curve``).
 
-    Defaults: the paper's m = 1 kg, J = 1 kg m^2 with the plant's flight preset (arm 0.25 m, motor lag 0.03 s) and
-    a thrust-to-weight ratio of 2: ``f_max_n`` defaults to ``m g / (2 hover_thrust)`` per motor (pair), so full
-    throttle is both motors at their limit.
+    Defaults: the paper's m = 1 kg, J = 1 kg m^2 with the plant's flight preset (arm 0.25 m, motor lag 0.03 s);
+    ``f_max_n`` defaults to ``m g / (2 hover_thrust)`` per motor (pair), so full throttle is both motors at their
+    limit. Keys left absent take the flavour's real simulator (``AIRFRAME_DEFAULTS``, ``resolved``): PX4 SIH's linear
+    motors with hover thrust m g / 20 N, the ArduPilot SITL quad's expo-0.65 motors hovering at 0.367.
     """
 
     mass_kg: float = 1.0
@@ -269,8 +284,15 @@ class AirframeConfig:
     arm_m: float = 0.25
     eps: float = 0.0
     g_m_s2: float = G
-    hover_thrust: float = 0.5
-    """TRUE normalized thrust that holds the vehicle (thrust -> force is linear through it)."""
+    hover_thrust: float | None = None
+    """TRUE normalized thrust that holds the vehicle when the autopilot's thrust linearisation matches the motors
+    (then thrust -> force is linear through it); absent = the flavour's (PX4: m g / 20 N, ArduPilot 0.367)."""
+    motor_thrust_expo: float | None = None
+    """The motors' true thrust curve exponent (SITL propExpo; 0 = linear); absent = the flavour's (0 / 0.65)."""
+    motor_spin_min: float | None = None
+    """Motor command where thrust starts (SITL spin_min); absent = the flavour's (0 / 0.15)."""
+    motor_spin_max: float | None = None
+    """Motor command where thrust saturates (SITL spin_max); absent = the flavour's (1 / 0.95)."""
     motor_limits: bool = True
     f_max_n: float | None = None
     """Per-motor (pair) force limit [N]; absent = m g / (2 hover_thrust)."""
@@ -294,14 +316,40 @@ class AirframeConfig:
         _num(self, "arm_m", lo=0, lo_open=True)
         _num(self, "eps")
         _num(self, "g_m_s2", lo=0)
-        _num(self, "hover_thrust", lo=0.05, hi=0.95)
+        if self.hover_thrust is not None:
+            _num(self, "hover_thrust", lo=0.05, hi=0.95)
+        if self.motor_thrust_expo is not None:
+            _num(self, "motor_thrust_expo", lo=-1, hi=1)
+        for name in ("motor_spin_min", "motor_spin_max"):
+            if getattr(self, name) is not None:
+                _num(self, name, lo=0, hi=1)
+        lo, hi = self.motor_spin_min, self.motor_spin_max
+        if lo is not None and hi is not None and lo >= hi:
+            raise ValueError(f"motor_spin_min must be < motor_spin_max, got {lo!r} >= {hi!r}")
         if not isinstance(self.motor_limits, bool):
             raise ValueError(f"motor_limits must be true or false, got {self.motor_limits!r}")
         if self.f_max_n is not None:
             _num(self, "f_max_n", lo=0, lo_open=True)
         _num(self, "motor_tau_s", lo=0, hi=1)
 
-    def plant_params(self) -> PlantParams:
+    def resolved(self, autopilot: str = "px4") -> AirframeConfig:
+        """A copy with every absent key set to the flavour's default (``AIRFRAME_DEFAULTS``)."""
+        flavour_by_name(autopilot)
+        changes = {k: v for k, v in AIRFRAME_DEFAULTS[autopilot].items() if getattr(self, k) is None}
+        if "hover_thrust" in changes and changes["hover_thrust"] is None:
+            hover = self.mass_kg * self.g_m_s2 / (4 * SIH_T_MAX_N)
+            if not 0.05 <= hover <= 0.95:
+                raise ValueError(f"hover_thrust: PX4 SIH's m g / (4 x {SIH_T_MAX_N:g} N) = {hover:.3f} is out of "
+                                 f"[0.05, 0.95] for mass_kg = {self.mass_kg!r}; set airframe.hover_thrust")
+            changes["hover_thrust"] = hover
+        try:
+            return replace(self, **changes) if changes else self
+        except ValueError as exc:  # e.g. a spin_min given above the flavour's spin_max
+            raise ValueError(f"{exc} (with the {autopilot} defaults)") from None
+
+    def plant_params(self, autopilot: str = "px4") -> PlantParams:
+        if self.hover_thrust is None:
+            return self.resolved(autopilot).plant_params(autopilot)
         f_max = None
         if self.motor_limits:
             f_max = self.f_max_n if self.f_max_n is not None else self.mass_kg * self.g_m_s2 / (2 * self.hover_thrust)
@@ -420,6 +468,10 @@ class VehicleConfig:
         if not isinstance(self.params, tuple):
             raise ValueError(f"params must be a table of NAME = value, got {self.params!r}")
         self.param_table()  # validates names and values ("params.NAME: ...")
+        try:
+            self.airframe.resolved(self.autopilot)
+        except ValueError as exc:
+            raise ValueError(f"airframe.{exc}") from None
         if self.sim.start_in_offboard and self.sim.initial_state is None:
             raise ValueError("sim.start_in_offboard needs sim.initial_state (a vehicle in the air)")
 
@@ -427,10 +479,16 @@ class VehicleConfig:
     def psi_line_rad(self) -> float:
         return math.radians(self.psi_line_deg)
 
+    @property
+    def true_airframe(self) -> AirframeConfig:
+        """``airframe`` with the flavour's defaults filled in (what the physics flies)."""
+        return self.airframe.resolved(self.autopilot)
+
     def param_table(self) -> ParamTable:
-        """A fresh parameter table: the flavour's defaults, hover thrust = the airframe's true one, overrides."""
+        """A fresh parameter table: the flavour's real defaults (the hover parameter is NOT the airframe's true
+        hover thrust: PX4 MPC_THR_HOVER 0.5, ArduPilot MOT_THST_HOVER 0.39), then the ``[params]`` overrides."""
         f = flavour_by_name(self.autopilot)
-        return ParamTable(f.name, f.param_bytewise, self.params, defaults={f.hover_param: self.airframe.hover_thrust})
+        return ParamTable(f.name, f.param_bytewise, self.params)
 
     def with_overrides(self, **sections) -> VehicleConfig:
         """``cfg.with_overrides(mavlink={"connstr": ...}, lockstep={"enabled": True}, autopilot="ardupilot")``."""

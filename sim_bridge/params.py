@@ -8,9 +8,13 @@ thrust), ``LAND_SPEED`` [cm/s] (INT16), ``WPNAV_SPEED_UP`` / ``WPNAV_SPEED_DN`` 
 thrust-as-climb-rate reading), ``DISARM_DELAY`` [s] (INT8, 0 disables), ``MAV1_EXT_STAT`` / ``MAV1_POSITION`` /
 ``MAV1_EXTRA1`` (INT16 stream group rates [Hz] at boot, 0 as on Copter; ``sim_bridge.streams``).
 
-Deviations from the real defaults, on purpose: ``COM_OBL_RC_ACT`` defaults to 4 (Land) instead of PX4's 0
-(Position), which needs RC and a position estimate this vehicle does not have; the hover parameters default to the
-airframe's true hover thrust (so a mismatch is something a test asks for). ``PARAM_SET`` values outside the
+The hover parameters default to the real ones, which are NOT the simulated airframes' true hover thrust, as on
+the real SITLs: MPC_THR_HOVER 0.5 (SIH hovers at 0.4905), MOT_THST_HOVER 0.39 (copter.parm; the SITL quad hovers at
+~0.367). The thrust curves: PX4 ``THR_MDL_FAC`` (0, linear), ArduPilot ``MOT_THST_EXPO`` 0.65, ``MOT_SPIN_MIN``
+0.15, ``MOT_SPIN_MAX`` 0.95 (``sim_bridge.thrust_curve``).
+
+Deviation from the real defaults, on purpose: ``COM_OBL_RC_ACT`` defaults to 4 (Land) instead of PX4's 0
+(Position), which needs RC and a position estimate this vehicle does not have. ``PARAM_SET`` values outside the
 ``[minimum, maximum]`` below are refused (the reply carries the unchanged value): real autopilots store almost
 anything, but a zero hover thrust would only crash the emulation.
 
@@ -52,6 +56,8 @@ class ParamDef:
 
 PX4_PARAMS = (
     ParamDef("MPC_THR_HOVER", REAL32, 0.5, 0.05, 0.95, "hover thrust the autopilot assumes (normalized)"),
+    # mixer_module/motor_params.c; FunctionMotors::updateValues: 0 = thrust is linear in the motor command
+    ParamDef("THR_MDL_FAC", REAL32, 0.0, 0.0, 1.0, "thrust model factor: rel_thrust = f u^2 + (1 - f) u"),
     ParamDef("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0, "offboard signal loss timeout [s]"),
     ParamDef("COM_OBL_RC_ACT", INT32, 4, 0, 7, "offboard loss action: 0-3 -> Land (no RC), 4 Land, 5 Hold, 6-7 off"),
     ParamDef("MPC_LAND_SPEED", REAL32, 0.7, 0.1, 5.0, "descent rate of LAND [m/s]"),
@@ -60,7 +66,13 @@ PX4_PARAMS = (
 )
 
 ARDUPILOT_PARAMS = (
-    ParamDef("MOT_THST_HOVER", REAL32, 0.5, 0.05, 0.95, "hover thrust the autopilot assumes (normalized)"),
+    # Tools/autotest/default_params/copter.parm (the SITL's defaults; the firmware's AP_MOTORS_THST_HOVER_DEFAULT
+    # is 0.35): the SITL quad really hovers at ~0.367
+    ParamDef("MOT_THST_HOVER", REAL32, 0.39, 0.05, 0.95, "hover thrust the autopilot assumes (normalized)"),
+    # AP_Motors_Thrust_Linearization.cpp THRST_LIN_*_DEFAULT (copter.parm sets MOT_THST_EXPO 0.65 too)
+    ParamDef("MOT_THST_EXPO", REAL32, 0.65, -1.0, 1.0, "thrust curve exponent (0 linear, 1 second order)"),
+    ParamDef("MOT_SPIN_MIN", REAL32, 0.15, 0.0, 0.45, "motor command where thrust starts (of the output range)"),
+    ParamDef("MOT_SPIN_MAX", REAL32, 0.95, 0.5, 1.0, "motor command where thrust saturates (of the output range)"),
     ParamDef("GUID_TIMEOUT", REAL32, 3.0, 0.1, 5.0, "guided setpoint timeout [s]"),
     ParamDef("GUID_OPTIONS", INT32, 0, 0, 2**31 - 1, "guided options bitmask; bit 3 (8): SET_ATTITUDE_TARGET thrust"),
     ParamDef("LAND_SPEED", INT16, 50, 10, 500, "descent rate of LAND [cm/s]"),

@@ -56,11 +56,15 @@ class VehicleSim:
         self.t_ns = 0
         self.steps = 0
         state = cfg.sim.initial_state if cfg.sim.initial_state is not None else (0.0,) * 6
-        plant_params = cfg.airframe.plant_params()
+        frame = self.frame = cfg.true_airframe
+        plant_params = frame.plant_params()
         in_air = state[2] > 0.0
         hover_f = 0.5 * plant_params.m * plant_params.g
         motors = (hover_f, hover_f) if (in_air and cfg.sim.start_in_offboard) else (0.0, 0.0)
-        self.airframe = Airframe(plant_params, cfg.airframe.hover_thrust, state, motors)
+        self.airframe = Airframe(
+            plant_params, frame.hover_thrust, state, motors,
+            (frame.motor_thrust_expo, frame.motor_spin_min, frame.motor_spin_max),
+        )
         self.controller = PitchRateController(cfg.attitude_control)
         self.psi_line = cfg.psi_line_rad
         self.yaw_line = math.remainder(self.psi_line, math.tau)
@@ -109,7 +113,7 @@ class VehicleSim:
         d = self.autopilot.update(self.t_ns * 1e-9, dt, af.z, af.zd, pitch, af.on_ground) if self.powered else None
         if d is not None and d.motors_on:
             thrust = d.thrust
-            u1 = thrust * af.force_per_thrust_n
+            u1 = af.motor.force(self.autopilot.actuator(thrust))
             if af.on_ground:
                 # resting on its legs: the ground holds the attitude, so no torque is commanded (and the integral is
                 # reset, as PX4 does while landed); the attitude loop takes over at lift-off

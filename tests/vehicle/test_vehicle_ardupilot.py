@@ -69,12 +69,13 @@ def test_ardupilot_modes_climb_rate_and_thrust_semantics_timeout_land(ardupilot)
     drv.run_until(6.5, lambda t: (0.0, 0.3))
     assert _vz_up(c) == pytest.approx(-0.6, abs=0.1)
 
-    # GUID_OPTIONS bit 3: thrust is thrust (through the TRUE hover thrust 0.5); 0.6 accelerates up at ~2 m/s^2
+    # GUID_OPTIONS bit 3: thrust is thrust, through the airframe's TRUE hover thrust (0.367 on the SITL quad, while
+    # MOT_THST_HOVER says 0.39): 0.44 accelerates up at ~2 m/s^2
     opts = _set_param(c, "GUID_OPTIONS", 8.0)
     assert opts.param_value == 8.0
     t0 = drv.T_ms / 1000
     v0 = _vz_up(c)
-    drv.run_until(t0 + 1.0, lambda t: (0.0, 0.6))
+    drv.run_until(t0 + 1.0, lambda t: (0.0, 0.44))
     assert _vz_up(c) - v0 > 1.5, "thrust-as-thrust: no climb-rate limit"
     alt_before_silence = _alt(c)
     assert alt_before_silence > 1.0
@@ -110,14 +111,14 @@ def test_ardupilot_force_values_params_and_arming_rules(ardupilot):
     # each flavour exposes its own parameter names
     c.conn.mav.param_request_list_send(1, 1)
     deadline = time.monotonic() + 2.0
-    while len(c.seen.params) < 7 and time.monotonic() < deadline:
+    while len(c.seen.params) < len(vehicle.params) and time.monotonic() < deadline:
         c.recv(0.05)
     names = set(c.seen.params)
     assert {"MOT_THST_HOVER", "GUID_TIMEOUT", "GUID_OPTIONS"} <= names
     assert not names & {"MPC_THR_HOVER", "COM_OF_LOSS_T", "COM_OBL_RC_ACT"}
     assert c.seen.params["LAND_SPEED"].param_type == M.MAV_PARAM_TYPE_INT16
     assert c.seen.params["LAND_SPEED"].param_value == 150.0  # C-cast
-    assert c.seen.params["MOT_THST_HOVER"].param_value == pytest.approx(0.5)
+    assert c.seen.params["MOT_THST_HOVER"].param_value == pytest.approx(0.39)  # copter.parm, not the true 0.367
 
     # LAND is not armable, not even forced (a mandatory check)
     assert c.set_mode(9) == M.MAV_RESULT_ACCEPTED

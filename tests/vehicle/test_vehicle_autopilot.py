@@ -108,13 +108,13 @@ def test_ardupilot_setpoints_outside_guided_are_ignored_and_timeout_levels():
     assert ap.setpoint is None, "not in a guided mode"
     assert ap.command_mode(v.t, "GUIDED_NOGPS", 1) == M.MAV_RESULT_ACCEPTED
     assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_ACCEPTED
-    run(v, 1.0, sp(0.05, 0.6))
+    run(v, 1.0, sp(0.05, 0.44))  # the SITL quad hovers at 0.367: 0.44 is 1.2 g
     assert v.airframe.z > 0.1 and v.airframe.th > 0.03
     run(v, 3.0)
     assert ap.mode.key == "GUIDED_NOGPS" and ap.armed
     assert abs(v.airframe.zd) < 0.1 and abs(v.airframe.th) < 0.01
     assert any("setpoint timeout" in t for _, t in ap.events)
-    run(v, 0.3, sp(0.0, 0.6))  # the next setpoint resumes control
+    run(v, 0.3, sp(0.0, 0.44))  # the next setpoint resumes control
     assert v.airframe.zd > 0.2
 
 

@@ -145,8 +145,12 @@ highres_imu_hz = 50.0
     assert table.get("GUID_OPTIONS") == 8 and table.get("MOT_THST_HOVER") == pytest.approx(0.45)
     assert cfg.mocap.dropouts == ((2.0, 0.5, "untracked"), (5.0, 1.0, "silent"))
     assert cfg.sim.initial_state == (-2.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-    # the hover parameter defaults to the true hover thrust
-    assert VehicleConfig(airframe=cfg.airframe).param_table().get("MPC_THR_HOVER") == pytest.approx(0.4)
+    # the hover parameter defaults to the autopilot's real default, not the airframe's true hover thrust (as on the
+    # real SITLs: PX4 SIH hovers at 0.4905 with MPC_THR_HOVER 0.5, ArduPilot's quad at 0.367 with 0.39)
+    assert VehicleConfig(airframe=cfg.airframe).param_table().get("MPC_THR_HOVER") == pytest.approx(0.5)
+    assert VehicleConfig(autopilot="ardupilot").param_table().get("MOT_THST_HOVER") == pytest.approx(0.39)
+    assert VehicleConfig().true_airframe.hover_thrust == pytest.approx(9.81 / 20)
+    assert VehicleConfig(autopilot="ardupilot").true_airframe.hover_thrust == 0.367
 
 
 @pytest.mark.parametrize(

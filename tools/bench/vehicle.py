@@ -87,7 +87,7 @@ def _bench_physics(steps: int, batch: int, autopilot: str) -> dict:
     cfg = VehicleConfig(autopilot=autopilot, sim=SimConfig(initial_state=(0, 0, 1e4, 0, 0, 0), start_in_offboard=True))
     if autopilot == "ardupilot":
         cfg = cfg.with_overrides(params=(("GUID_OPTIONS", 8),))
-    pp = cfg.airframe.plant_params()
+    pp = cfg.true_airframe.plant_params()
     hover = 0.5 * pp.m * pp.g
     clock = time.perf_counter_ns
     n_batches = max(1, steps // batch)
@@ -103,7 +103,7 @@ def _bench_physics(steps: int, batch: int, autopilot: str) -> dict:
             out.append((clock() - t0) / batch / 1000.0)
         return out
 
-    af = Airframe(pp, cfg.airframe.hover_thrust, (0, 0, 1e4, 0, 0, 0), (hover, hover))
+    af = Airframe(pp, cfg.true_airframe.hover_thrust, (0, 0, 1e4, 0, 0, 0), (hover, hover))
     plant = Plant(pp, (0, 0, 1e4, 0, 0, 0), motor_forces=(hover, hover))
     sim = VehicleSim(cfg)
     sp = decode_attitude_target(0, 7, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.505)
