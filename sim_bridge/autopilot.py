@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass
 
 from interfaces.mavlink import mavlink
+from sim_bridge.ap_attitude import AttitudeTargetShaper, angle_boost
 from sim_bridge.flavours import PX4, Flavour, ModeDef
 from sim_bridge.params import ParamTable
 from sim_bridge.setpoints import OffboardSetpoint
@@ -134,6 +135,11 @@ class Autopilot:
         self._stream_start: float | None = None
         self._entry_t = t0
         self._ap_timed_out = False
+        self.att = AttitudeTargetShaper()
+        """ArduPilot: the attitude controller's own target (``sim_bridge.ap_attitude``)."""
+        self._ap_desired = 0.0
+        """ArduPilot: GUIDED's stored desired pitch (``guided_angle_state.attitude_quat``), dead-reckoned along the
+        setpoint's rate feed-forward until the next setpoint."""
         self._pversion = -1
         self._load_params()
         if start_in_offboard:
@@ -171,6 +177,14 @@ class Autopilot:
             self._mot_expo = float(p.get("MOT_THST_EXPO"))
             self._spin_min = float(p.get("MOT_SPIN_MIN"))
             self._spin_max = float(p.get("MOT_SPIN_MAX"))
+            self._angle_boost = bool(int(p.get("ATC_ANGLE_BOOST")))
+            self.att.configure(
+                float(p.get("ATC_ACCEL_P_MAX")),
+                float(p.get("ATC_INPUT_TC")),
+                float(p.get("ATC_ANG_PIT_P")),
+                float(p.get("ATC_RATE_P_MAX")),
+                bool(int(p.get("ATC_RATE_FF_ENAB"))),
+            )
 
     def actuator(self, thrust: float) -> float:
         """The collective motor command [0, 1] for a thrust demand: the flavour's thrust linearisation
@@ -226,6 +240,8 @@ class Autopilot:
             self._stream_start = t
         self.setpoint = sp
         self.setpoint_t = t
+        if sp.kind == "attitude":
+            self._ap_desired = sp.theta_sp
         if self._ap_timed_out:
             self._ap_timed_out = False
             self._event(_SEV_INFO, "Guided: setpoints resumed")
@@ -233,10 +249,11 @@ class Autopilot:
     def on_setpoint_rejected(self, t: float, reason: str) -> None:
         self.counters["setpoints_rejected"] += 1
         self.reject_counts[reason] = self.reject_counts.get(reason, 0) + 1
-        if self.flavour is not PX4 and self.mode.behaviour == "offboard" and self.setpoint is not None:
-            # ArduPilot answers an ill-defined setpoint with mode_guided.init(): level, climb rate 0.
-            self.setpoint = None
-            self._entry_t = t
+        if self.flavour is not PX4 and self.mode.behaviour == "offboard":
+            # ArduPilot answers an ill-defined setpoint with copter.mode_guided.init(true): velaccel_control_start ->
+            # pva_control_start re-initialises the vertical controller (init_U_controller), but GUIDED_NOGPS's run()
+            # keeps calling angle_control_run on the unchanged guided_angle_state: the previous setpoint goes on
+            # being flown, not refreshed, until GUID_TIMEOUT after it (mode_guided.cpp, mode_guided_nogps.cpp).
             self._vel.reset()
 
     # -- commands ---------------------------------------------------------------------------------------------------
@@ -324,6 +341,37 @@ class Autopilot:
 
     # -- the per-step update ----------------------------------------------------------------------------------------
     def update(self, t: float, dt: float, z: float, zdot: float, theta: float, on_ground: bool) -> Demand:
+        d = self._update(t, dt, z, zdot, theta, on_ground)
+        if self.flavour is not PX4 and d.motors_on:
+            self._ardupilot_attitude(d, dt, theta, on_ground)
+        return d
+
+    def _ardupilot_attitude(self, d: Demand, dt: float, theta: float, on_ground: bool) -> None:
+        """ArduPilot flies its own attitude target (``sim_bridge.ap_attitude``): GUIDED body rates through
+        ``input_rate_bf_roll_pitch_yaw_rads``, attitudes (with their rate feed-forward) through ``input_quaternion``
+        (``ModeGuided::angle_control_run``), level flight (timeout, ALT_HOLD, LAND, no setpoint yet) as the level
+        quaternion; the vehicle's rate loop gets the body-rate setpoint of ``attitude_controller_run_quat``. Angle
+        boost on SET_ATTITUDE_TARGET thrust (``set_throttle_out(thrust, true, ...)``), ATC_ANGLE_BOOST."""
+        att = self.att
+        if on_ground:
+            att.relax(theta)  # landed: make_safe_ground_handling / zero_throttle_and_relax_ac relax the target
+        else:
+            sp = self.setpoint
+            if self.mode.behaviour == "offboard" and sp is not None and not self._ap_timed_out:
+                if sp.kind == "rates":
+                    att.rates(sp.pitch_rate_sp, dt)
+                else:
+                    att.quaternion(self._ap_desired, sp.rate_ff, dt)
+                    self._ap_desired = att.theta_des
+                if self._thrust_as_thrust and self._angle_boost:
+                    d.thrust = angle_boost(d.thrust, att.theta_t, theta)
+            else:
+                att.quaternion(0.0, 0.0, dt)
+        d.use_rate = True
+        d.rate_sp = att.rate_setpoint(theta, dt)
+        d.theta_sp = att.theta_t
+
+    def _update(self, t: float, dt: float, z: float, zdot: float, theta: float, on_ground: bool) -> Demand:
         if self.params.version != self._pversion:
             self._load_params()
         # land detector

@@ -11,6 +11,13 @@ Refused, each with a counted reason: ``throttle_ignore`` (bit 6: a setpoint with
 ArduPilot refuses it), ``nonfinite`` (NaN/inf anywhere used), ``quaternion`` (attitude given and
 ``| |q| - 1 | > 1e-3``, ArduPilot's ``is_unit_length`` tolerance).
 
+``flavour="ardupilot"`` reads the type_mask as ``GCS_MAVLINK_Copter::handle_message_set_attitude_target``
+(ArduCopter/GCS_MAVLink_Copter.cpp) does: the rates count only when all three are given (bits 0-2 clear) or all
+ignored (all set); any other combination is ``type_mask`` (ill-defined, ``mode_guided.init``), with or without an
+attitude. Attitude + all rates: the attitude with the pitch rate as feed-forward (``rate_ff``, ``input_quaternion``);
+attitude ignored + all rates ignored: zero rates (the zero quaternion sends ``set_angle`` to
+``input_rate_bf_roll_pitch_yaw_rads(0, 0, 0)``); bit 5 is not looked at (ArduPilot reads ``thrust`` only).
+
 The quaternion (w, x, y, z) rotates body FRD into NED. Its ZYX Euler pitch is the PVTOL's ``theta`` setpoint; roll
 and yaw are kept in the record (reported in ATTITUDE_TARGET) but do not move the plant, which has no roll or yaw.
 With rates, ``body_pitch_rate`` (FRD y) is the pitch-rate setpoint; roll and yaw rates are recorded likewise.
@@ -47,10 +54,12 @@ class OffboardSetpoint:
         "roll_sp",
         "yaw_sp",
         "time_boot_ms",
+        "rate_ff",
     )
 
     def __init__(
-        self, kind, theta_sp, pitch_rate_sp, thrust, thrust_clipped, type_mask, q, rates, roll_sp, yaw_sp, time_boot_ms
+        self, kind, theta_sp, pitch_rate_sp, thrust, thrust_clipped, type_mask, q, rates, roll_sp, yaw_sp, time_boot_ms,
+        rate_ff=0.0,
     ) -> None:
         self.kind = kind
         """"attitude" or "rates"."""
@@ -69,6 +78,8 @@ class OffboardSetpoint:
         self.roll_sp = roll_sp
         self.yaw_sp = yaw_sp
         self.time_boot_ms = time_boot_ms
+        self.rate_ff = rate_ff
+        """Pitch-rate feed-forward [rad/s] of an attitude setpoint (ArduPilot: attitude + all body rates)."""
 
     def __repr__(self) -> str:
         return (
@@ -85,11 +96,13 @@ def decode_attitude_target(
     body_pitch_rate: float,
     body_yaw_rate: float,
     thrust: float,
+    flavour: str = "px4",
 ) -> OffboardSetpoint | str:
     """The setpoint, or the reject reason (one of ``REJECT_REASONS``)."""
+    ardupilot = flavour == "ardupilot"
     if type_mask & THROTTLE_IGNORE:
         return "throttle_ignore"
-    if type_mask & THRUST_BODY_SET:
+    if type_mask & THRUST_BODY_SET and not ardupilot:
         return "thrust_body"
     if not math.isfinite(thrust):
         return "nonfinite"
@@ -98,10 +111,15 @@ def decode_attitude_target(
         thrust, clipped = 0.0, True
     elif thrust > 1.0:
         thrust, clipped = 1.0, True
+    rate_bits = type_mask & RATES_BITS
+    if ardupilot and rate_bits not in (0, RATES_BITS):
+        return "type_mask"
     if type_mask & ATTITUDE_IGNORE:
-        if type_mask & RATES_BITS:
+        if rate_bits and not (ardupilot and rate_bits == RATES_BITS):
             return "type_mask"
-        p, r, y = float(body_roll_rate), float(body_pitch_rate), float(body_yaw_rate)
+        p, r, y = (float(body_roll_rate), float(body_pitch_rate), float(body_yaw_rate))
+        if rate_bits:  # ArduPilot, all rates ignored: the zero quaternion path, rates (0, 0, 0)
+            p = r = y = 0.0
         if not (math.isfinite(p) and math.isfinite(r) and math.isfinite(y)):
             return "nonfinite"
         return OffboardSetpoint(
@@ -113,6 +131,11 @@ def decode_attitude_target(
         return "nonfinite"
     if abs(math.sqrt(n2) - 1.0) > QUATERNION_TOLERANCE:
         return "quaternion"
+    rates = (0.0, 0.0, 0.0)
+    if ardupilot and rate_bits == 0:
+        rates = (float(body_roll_rate), float(body_pitch_rate), float(body_yaw_rate))
+        if not all(math.isfinite(v) for v in rates):
+            return "nonfinite"
     n = math.sqrt(n2)
     w, x, yq, z = w / n, x / n, yq / n, z / n
     s = 2.0 * (w * yq - z * x)
@@ -120,5 +143,5 @@ def decode_attitude_target(
     roll = math.atan2(2.0 * (w * x + yq * z), 1.0 - 2.0 * (x * x + yq * yq))
     yaw = math.atan2(2.0 * (w * z + x * yq), 1.0 - 2.0 * (yq * yq + z * z))
     return OffboardSetpoint(
-        "attitude", pitch, 0.0, thrust, clipped, type_mask, (w, x, yq, z), (0.0, 0.0, 0.0), roll, yaw, time_boot_ms
+        "attitude", pitch, 0.0, thrust, clipped, type_mask, (w, x, yq, z), rates, roll, yaw, time_boot_ms, rates[1]
     )

@@ -576,7 +576,8 @@ class SimVehicle:
         if self.lockstep:
             self.sync.on_setpoint(m.time_boot_ms, time.monotonic())
         sp = decode_attitude_target(
-            m.time_boot_ms, m.type_mask, m.q, m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate, m.thrust
+            m.time_boot_ms, m.type_mask, m.q, m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate, m.thrust,
+            self.flavour.name,
         )
         ap = self.autopilot
         if isinstance(sp, str):

@@ -118,14 +118,22 @@ def test_ardupilot_setpoints_outside_guided_are_ignored_and_timeout_levels():
     assert v.airframe.zd > 0.2
 
 
-def test_ardupilot_invalid_setpoint_levels_at_once():
-    v = in_air("ardupilot", params=(("GUID_OPTIONS", 8),))
+def test_ardupilot_invalid_setpoint_keeps_the_previous_one_until_the_timeout():
+    """GCS_MAVLink_Copter.cpp handle_message_set_attitude_target answers an ill-defined setpoint with
+    copter.mode_guided.init(true), which only switches ModeGuided's submode (mode_guided.cpp velaccel_control_start);
+    GUIDED_NOGPS's run() (mode_guided_nogps.cpp) keeps flying guided_angle_state: the previous setpoint, not
+    refreshed, until GUID_TIMEOUT after it. (This vehicle used to level at once.)"""
+    v = in_air("ardupilot", params=(("GUID_OPTIONS", 8), ("GUID_TIMEOUT", 1.0)))
     ap = v.autopilot
-    run(v, 1.0, sp(0.1, 0.55))
-    assert v.airframe.th > 0.05
-    ap.on_setpoint_rejected(v.t, "quaternion")
+    run(v, 1.0, sp(0.1, 0.37))
+    assert v.airframe.th == pytest.approx(0.1, abs=0.01)
+    for _ in range(10):
+        ap.on_setpoint_rejected(v.t, "quaternion")
+        run(v, 0.05)
+    assert v.airframe.th == pytest.approx(0.1, abs=0.01), "still the previous setpoint"
     run(v, 1.0)
-    assert abs(v.airframe.th) < 0.01
+    assert abs(v.airframe.th) < 0.01, "levelled after GUID_TIMEOUT"
+    assert any("setpoint timeout" in t for _, t in ap.events)
 
 
 def test_ardupilot_disarm_delay_on_the_ground():
