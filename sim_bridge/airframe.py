@@ -7,6 +7,10 @@ written out with scalar locals instead of generic tuples and closures: the vehic
 second, so this is its hot path (``tests/vehicle/test_vehicle_airframe.py`` checks it against ``Plant`` and
 ``pvtol bench vehicle`` measures both).
 
+With the plant's ``drag_kdv`` / ``drag_kdw`` (PX4 SIH's linear drag) the same integrators run with the drag terms
+(``_rk4_const_drag``, ``_rk4_lag_drag``: ``plant.derivatives`` with drag, operation for operation); with both 0 the
+drag-free code runs, so the paper's plant stays bit for bit what it was.
+
 On top of the plant (which has no ground), ground contact at altitude ``z = 0``:
 
 - resting: while the vertical force ``u1 cos(theta) + eps u2 sin(theta) - m g`` (level on the ground) is not
@@ -55,6 +59,9 @@ class Airframe:
         "_weak",
         "_e1",
         "_e2",
+        "_drag",
+        "_kv",
+        "_kw",
         "x",
         "xd",
         "z",
@@ -103,6 +110,9 @@ class Airframe:
         self._weak = params.weak_motor
         self._e1, self._e2 = (float(v) for v in params.motor_efficiency)
         self._ideal = params.f_max is None and params.motor_tau_s == 0.0 and not self._weak
+        self._drag = params.drag
+        self._kv = params.drag_kdv
+        self._kw = params.drag_kdw
         self.x, self.xd, self.z, self.zd, self.th, self.thd = y
         self.f1, self.f2 = (float(motor_forces[0]), float(motor_forces[1]))
         self.on_ground = False
@@ -137,6 +147,10 @@ class Airframe:
         u1, u2 = self.thrust_torque()
         s, c = math.sin(self.th), math.cos(self.th)
         e = self._eps * u2
+        if self._drag:
+            kv = self._kv
+            return ((-u1 * s + e * c - kv * self.xd) / self._m, (u1 * c + e * s - kv * self.zd) / self._m - self._g,
+                    (u2 - self._kw * self.thd) / self._J)
         return (-u1 * s + e * c) / self._m, (u1 * c + e * s) / self._m - self._g, u2 / self._J
 
     def _rest(self) -> None:
@@ -157,7 +171,10 @@ class Airframe:
             self.clipped = False
             if self.on_ground and u1_cmd - m * self._g <= 0.0:
                 return
-            self._rk4_const(u1_cmd, u2_cmd, dt)
+            if self._drag:
+                self._rk4_const_drag(u1_cmd, u2_cmd, dt)
+            else:
+                self._rk4_const(u1_cmd, u2_cmd, dt)
         else:
             half_diff = 0.5 * u2_cmd / l
             half_sum = 0.5 * u1_cmd
@@ -181,7 +198,10 @@ class Airframe:
                 self.f1, self.f2 = c1, c2
                 if self.on_ground and c1 + c2 - m * self._g <= 0.0:
                     return
-                self._rk4_const(c1 + c2, l * (c1 - c2), dt)
+                if self._drag:
+                    self._rk4_const_drag(c1 + c2, l * (c1 - c2), dt)
+                else:
+                    self._rk4_const(c1 + c2, l * (c1 - c2), dt)
             else:
                 n_sub = max(1, math.ceil(dt / (0.5 * tau) - 1e-9))
                 h = dt / n_sub
@@ -189,7 +209,10 @@ class Airframe:
                     if self.on_ground and self.f1 + self.f2 - m * self._g <= 0.0:
                         self._lag_only(c1, c2, h)
                     else:
-                        self._rk4_lag(c1, c2, h)
+                        if self._drag:
+                            self._rk4_lag_drag(c1, c2, h)
+                        else:
+                            self._rk4_lag(c1, c2, h)
                         if self.z < 0.0:
                             self._touchdown()
                 return
@@ -322,6 +345,142 @@ class Airframe:
         k4xd = (-u1 * s + e * c) / m
         k4zd = (u1 * c + e * s) / m - g
         k4thd = u2 / J
+        k4f1 = (f1c - f1_4) / tau
+        k4f2 = (f2c - f2_4) / tau
+        h6 = h / 6.0
+        self.x = x + h6 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4)
+        self.xd = xd + h6 * (k1xd + 2.0 * k2xd + 2.0 * k3xd + k4xd)
+        self.z = z + h6 * (zd + 2.0 * zd2 + 2.0 * zd3 + zd4)
+        self.zd = zd + h6 * (k1zd + 2.0 * k2zd + 2.0 * k3zd + k4zd)
+        self.th = th + h6 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
+        self.thd = thd + h6 * (k1thd + 2.0 * k2thd + 2.0 * k3thd + k4thd)
+        self.f1 = f1 + h6 * (k1f1 + 2.0 * k2f1 + 2.0 * k3f1 + k4f1)
+        self.f2 = f2 + h6 * (k1f2 + 2.0 * k2f2 + 2.0 * k3f2 + k4f2)
+        self.on_ground = False
+
+    def _rk4_const_drag(self, u1: float, u2: float, dt: float) -> None:
+        # _rk4_const with SIH's linear drag (plant.derivatives with drag_kdv / drag_kdw), same operation order.
+        m = self._m
+        g = self._g
+        J = self._J
+        kv = self._kv
+        kw = self._kw
+        e = self._eps * u2
+        sin = math.sin
+        cos = math.cos
+        h2 = 0.5 * dt
+        x, xd, z, zd, th, thd = self.x, self.xd, self.z, self.zd, self.th, self.thd
+        s = sin(th)
+        c = cos(th)
+        k1xd = (-u1 * s + e * c - kv * xd) / m
+        k1zd = (u1 * c + e * s - kv * zd) / m - g
+        k1thd = (u2 - kw * thd) / J
+        xd2 = xd + h2 * k1xd
+        zd2 = zd + h2 * k1zd
+        th2 = th + h2 * thd
+        thd2 = thd + h2 * k1thd
+        s = sin(th2)
+        c = cos(th2)
+        k2xd = (-u1 * s + e * c - kv * xd2) / m
+        k2zd = (u1 * c + e * s - kv * zd2) / m - g
+        k2thd = (u2 - kw * thd2) / J
+        xd3 = xd + h2 * k2xd
+        zd3 = zd + h2 * k2zd
+        th3 = th + h2 * thd2
+        thd3 = thd + h2 * k2thd
+        s = sin(th3)
+        c = cos(th3)
+        k3xd = (-u1 * s + e * c - kv * xd3) / m
+        k3zd = (u1 * c + e * s - kv * zd3) / m - g
+        k3thd = (u2 - kw * thd3) / J
+        xd4 = xd + dt * k3xd
+        zd4 = zd + dt * k3zd
+        th4 = th + dt * thd3
+        thd4 = thd + dt * k3thd
+        s = sin(th4)
+        c = cos(th4)
+        k4xd = (-u1 * s + e * c - kv * xd4) / m
+        k4zd = (u1 * c + e * s - kv * zd4) / m - g
+        k4thd = (u2 - kw * thd4) / J
+        h6 = dt / 6.0
+        self.x = x + h6 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4)
+        self.xd = xd + h6 * (k1xd + 2.0 * k2xd + 2.0 * k3xd + k4xd)
+        self.z = z + h6 * (zd + 2.0 * zd2 + 2.0 * zd3 + zd4)
+        self.zd = zd + h6 * (k1zd + 2.0 * k2zd + 2.0 * k3zd + k4zd)
+        self.th = th + h6 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
+        self.thd = thd + h6 * (k1thd + 2.0 * k2thd + 2.0 * k3thd + k4thd)
+
+    def _rk4_lag_drag(self, f1c: float, f2c: float, h: float) -> None:
+        # _rk4_lag with SIH's linear drag, same operation order as Plant.step's 8-state RK4 with drag.
+        m = self._m
+        g = self._g
+        J = self._J
+        l = self._l
+        eps = self._eps
+        tau = self._tau
+        kv = self._kv
+        kw = self._kw
+        sin = math.sin
+        cos = math.cos
+        h2 = 0.5 * h
+        x, xd, z, zd, th, thd, f1, f2 = self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2
+
+        u1 = f1 + f2
+        u2 = l * (f1 - f2)
+        e = eps * u2
+        s = sin(th)
+        c = cos(th)
+        k1xd = (-u1 * s + e * c - kv * xd) / m
+        k1zd = (u1 * c + e * s - kv * zd) / m - g
+        k1thd = (u2 - kw * thd) / J
+        k1f1 = (f1c - f1) / tau
+        k1f2 = (f2c - f2) / tau
+        xd2 = xd + h2 * k1xd
+        zd2 = zd + h2 * k1zd
+        th2 = th + h2 * thd
+        thd2 = thd + h2 * k1thd
+        f1_2 = f1 + h2 * k1f1
+        f2_2 = f2 + h2 * k1f2
+        u1 = f1_2 + f2_2
+        u2 = l * (f1_2 - f2_2)
+        e = eps * u2
+        s = sin(th2)
+        c = cos(th2)
+        k2xd = (-u1 * s + e * c - kv * xd2) / m
+        k2zd = (u1 * c + e * s - kv * zd2) / m - g
+        k2thd = (u2 - kw * thd2) / J
+        k2f1 = (f1c - f1_2) / tau
+        k2f2 = (f2c - f2_2) / tau
+        xd3 = xd + h2 * k2xd
+        zd3 = zd + h2 * k2zd
+        th3 = th + h2 * thd2
+        thd3 = thd + h2 * k2thd
+        f1_3 = f1 + h2 * k2f1
+        f2_3 = f2 + h2 * k2f2
+        u1 = f1_3 + f2_3
+        u2 = l * (f1_3 - f2_3)
+        e = eps * u2
+        s = sin(th3)
+        c = cos(th3)
+        k3xd = (-u1 * s + e * c - kv * xd3) / m
+        k3zd = (u1 * c + e * s - kv * zd3) / m - g
+        k3thd = (u2 - kw * thd3) / J
+        k3f1 = (f1c - f1_3) / tau
+        k3f2 = (f2c - f2_3) / tau
+        xd4 = xd + h * k3xd
+        zd4 = zd + h * k3zd
+        th4 = th + h * thd3
+        thd4 = thd + h * k3thd
+        f1_4 = f1 + h * k3f1
+        f2_4 = f2 + h * k3f2
+        u1 = f1_4 + f2_4
+        u2 = l * (f1_4 - f2_4)
+        e = eps * u2
+        s = sin(th4)
+        c = cos(th4)
+        k4xd = (-u1 * s + e * c - kv * xd4) / m
+        k4zd = (u1 * c + e * s - kv * zd4) / m - g
+        k4thd = (u2 - kw * thd4) / J
         k4f1 = (f1c - f1_4) / tau
         k4f2 = (f2c - f2_4) / tau
         h6 = h / 6.0

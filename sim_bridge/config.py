@@ -252,10 +252,14 @@ class LockstepConfig:
 AIRFRAME_DEFAULTS = {
     # PX4 SIH (sih_params.c, sih.cpp generate_force_and_torques): T = SIH_T_MAX (5 N) x u per motor, linear; the
     # hover thrust is m g / (4 x 5 N) (0.4905 for 1 kg), computed from mass_kg and g_m_s2.
-    "px4": {"hover_thrust": None, "motor_thrust_expo": 0.0, "motor_spin_min": 0.0, "motor_spin_max": 1.0},
+    # Linear drag: _Fa_E = -SIH_KDV v_E (1 N/(m/s)), _Ma_B = -SIH_KDW w_B (0.025 N m/(rad/s)).
+    "px4": {"hover_thrust": None, "motor_thrust_expo": 0.0, "motor_spin_min": 0.0, "motor_spin_max": 1.0,
+            "drag_kdv": 1.0, "drag_kdw": 0.025},
     # ArduPilot SITL quad (SIM_Frame.h default_model: propExpo 0.65, spin_min 0.15, spin_max 0.95;
     # SIM_Motor.cpp calc_thrust): hovers at thrust ~0.367 (CTUN.ThO measured on the real SITL).
-    "ardupilot": {"hover_thrust": 0.367, "motor_thrust_expo": 0.65, "motor_spin_min": 0.15, "motor_spin_max": 0.95},
+    # SIM_Frame.cpp's quadratic and momentum drag are not emulated: no drag.
+    "ardupilot": {"hover_thrust": 0.367, "motor_thrust_expo": 0.65, "motor_spin_min": 0.15, "motor_spin_max": 0.95,
+                  "drag_kdv": 0.0, "drag_kdw": 0.0},
 }
 """Per-flavour defaults of the ``[airframe]`` keys that are absent (None): the real simulators' airframes."""
 SIH_T_MAX_N = 5.0
@@ -293,6 +297,11 @@ class AirframeConfig:
     """Motor command where thrust starts (SITL spin_min); absent = the flavour's (0 / 0.15)."""
     motor_spin_max: float | None = None
     """Motor command where thrust saturates (SITL spin_max); absent = the flavour's (1 / 0.95)."""
+    drag_kdv: float | None = None
+    """Linear drag on the velocity [N/(m/s)] (PX4 SIH_KDV); absent = the flavour's (PX4 1.0, ArduPilot 0); 0 keeps
+    the paper's plant exact."""
+    drag_kdw: float | None = None
+    """Linear angular damping [N m/(rad/s)] (PX4 SIH_KDW); absent = the flavour's (PX4 0.025, ArduPilot 0)."""
     motor_limits: bool = True
     f_max_n: float | None = None
     """Per-motor (pair) force limit [N]; absent = m g / (2 hover_thrust)."""
@@ -323,6 +332,9 @@ class AirframeConfig:
         for name in ("motor_spin_min", "motor_spin_max"):
             if getattr(self, name) is not None:
                 _num(self, name, lo=0, hi=1)
+        for name in ("drag_kdv", "drag_kdw"):
+            if getattr(self, name) is not None:
+                _num(self, name, lo=0, hi=1000)
         lo, hi = self.motor_spin_min, self.motor_spin_max
         if lo is not None and hi is not None and lo >= hi:
             raise ValueError(f"motor_spin_min must be < motor_spin_max, got {lo!r} >= {hi!r}")
@@ -362,6 +374,8 @@ class AirframeConfig:
             f_max=f_max,
             motor_tau_s=self.motor_tau_s,
             motor_efficiency=(float(self.motor_efficiency[0]), float(self.motor_efficiency[1])),
+            drag_kdv=float(self.drag_kdv or 0.0),
+            drag_kdw=float(self.drag_kdw or 0.0),
         )
 
     @property

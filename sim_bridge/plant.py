@@ -69,6 +69,11 @@ class PlantParams:
     """Fraction of its (clipped) command each motor (pair) delivers, (front f1, rear f2), each in (0, 1]: a weak
     motor (worn rotor, tired ESC). Its force limit shrinks with it (``efficiency * f_max``). The controllers do not
     know it: the attitude loop's integrator has to absorb the torque it causes, the altitude loop the lost lift."""
+    drag_kdv: float = 0.0
+    """Linear drag on the translational velocity [N/(m/s)], >= 0: ``-kdv (xdot, zdot)`` (PX4 SIH's first-order
+    drag ``_Fa_E = -SIH_KDV v_E``, ``Sih::generate_force_and_torques``); 0 = the paper's Eqs. 2-4 exactly."""
+    drag_kdw: float = 0.0
+    """Linear angular damping [N m/(rad/s)], >= 0: ``-kdw thetadot`` (SIH ``_Ma_B = -SIH_KDW w_B``); 0 = none."""
 
     def __post_init__(self) -> None:
         eff = self.motor_efficiency
@@ -95,6 +100,14 @@ class PlantParams:
             raise ValueError(f"PlantParams.f_max must be > 0 or None, got {self.f_max!r}")
         if self.motor_tau_s < 0:
             raise ValueError(f"PlantParams.motor_tau_s must be >= 0, got {self.motor_tau_s!r}")
+        for name in ("drag_kdv", "drag_kdw"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"PlantParams.{name} must be >= 0, got {getattr(self, name)!r}")
+
+    @property
+    def drag(self) -> bool:
+        """Any drag (``drag_kdv`` or ``drag_kdw`` > 0): then the model is Eqs. 2-4 plus SIH's linear drag terms."""
+        return self.drag_kdv != 0.0 or self.drag_kdw != 0.0
 
     @property
     def weak_motor(self) -> bool:
@@ -124,8 +137,10 @@ class PlantParams:
 def derivatives(state6: Sequence[float], u1: float, u2: float, params: PlantParams) -> tuple[float, ...]:
     """Time derivative of ``(x, xdot, z, zdot, theta, thetadot)`` under thrust ``u1`` [N] and torque ``u2`` [N m].
 
-    Eqs. 2-4 with ``params.eps`` (Eqs. 5-7 when eps = 0). Only the first six entries of ``state6`` are read (a
-    longer vector, e.g. with motor-force states appended, is fine).
+    Eqs. 2-4 with ``params.eps`` (Eqs. 5-7 when eps = 0), plus the linear drag ``-drag_kdv (xdot, zdot) / m`` and
+    ``-drag_kdw thetadot / J`` when either is set (the paper's equations, operation for operation, when both are 0).
+    Only the first six entries of ``state6`` are read (a longer vector, e.g. with motor-force states appended, is
+    fine).
     """
     xd = state6[1]
     zd = state6[3]
@@ -135,6 +150,16 @@ def derivatives(state6: Sequence[float], u1: float, u2: float, params: PlantPara
     c = math.cos(th)
     m = params.m
     eps_u2 = params.eps * u2
+    if params.drag_kdv != 0.0 or params.drag_kdw != 0.0:
+        kv = params.drag_kdv
+        return (
+            xd,
+            (-u1 * s + eps_u2 * c - kv * xd) / m,
+            zd,
+            (u1 * c + eps_u2 * s - kv * zd) / m - params.g,
+            thd,
+            (u2 - params.drag_kdw * thd) / params.J,
+        )
     return (
         xd,
         (-u1 * s + eps_u2 * c) / m,

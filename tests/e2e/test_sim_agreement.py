@@ -19,7 +19,9 @@ from tools.scenario import run_scenario
 MATCHED_VEHICLE = {
     "attitude_control": {"attitude_p_per_s": 2.0, "rate_p_per_s": 8.0, "rate_i_per_s2": 0.0,
                          "rate_max_deg_s": 2000.0, "tilt_max_deg": 60.0},
-    "airframe": {"motor_limits": False, "motor_tau_s": 0.0},
+    # the paper's plant: no SIH drag, and the true hover thrust equal to the MPC_THR_HOVER the loop reads (the PX4
+    # flavour's default airframe is SIH's: drag 1 N/(m/s) and hover 0.4905 against MPC_THR_HOVER 0.5)
+    "airframe": {"motor_limits": False, "motor_tau_s": 0.0, "drag_kdv": 0.0, "drag_kdw": 0.0, "hover_thrust": 0.5},
 }
 
 

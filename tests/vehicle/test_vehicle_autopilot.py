@@ -80,7 +80,8 @@ def test_px4_land_descends_levels_and_disarms():
     run(v, 0.3, sp(0.1, 0.52))
     assert ap.command_mode(v.t, "LAND", 1) == M.MAV_RESULT_ACCEPTED
     run(v, 2.0)
-    assert v.airframe.zd == pytest.approx(-1.0, abs=0.1)
+    # SIH's drag (1 N/(m/s)) costs the climb-rate loop ~0.1 m/s until its integral catches up
+    assert v.airframe.zd == pytest.approx(-1.0, abs=0.15)
     assert abs(v.airframe.th) < 0.01
     assert ap.landed_state() == M.MAV_LANDED_STATE_LANDING
     run(v, 4.0)

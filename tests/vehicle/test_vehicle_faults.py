@@ -119,7 +119,9 @@ def test_the_attitude_loop_absorbs_a_weak_motor_but_the_lift_is_lost():
 # -- inertia error --------------------------------------------------------------------------------------------------
 def _pitch_step(airframe: dict, t_s: float = 0.4) -> list[float]:
     """Pitch trajectory of the emulated attitude loop after a 0.01 rad step (small: no torque saturation)."""
-    cfg = VehicleConfig().with_overrides(airframe=airframe, attitude_control={"rate_i_per_s2": 0.0})
+    # SIH's angular damping (drag_kdw, absolute N m s) would act differently on each inertia: off here
+    cfg = VehicleConfig().with_overrides(airframe={"drag_kdw": 0.0, **airframe},
+                                         attitude_control={"rate_i_per_s2": 0.0})
     sim = VehicleSim(cfg)
     ctrl, af = sim.controller, sim.airframe
     af.z, af.on_ground = 10.0, False

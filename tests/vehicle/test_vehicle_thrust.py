@@ -74,8 +74,8 @@ def test_default_vehicles_hover_below_their_hover_parameter():
     assert px4.true_airframe.hover_thrust == pytest.approx(0.4905)
     v = _hover_sim("px4", 0.4905)
     assert abs(v.airframe.zd) < 0.01
-    v = _hover_sim("px4", 0.5, 2.0)
-    assert v.airframe.zd == pytest.approx(2.0 * 9.81 * (0.5 / 0.4905 - 1.0), rel=0.05), "0.5 climbs"
+    v = _hover_sim("px4", 0.5, 2.0)  # SIH's drag (1 N/(m/s), 1 kg): v = a (1 - exp(-t)) towards a terminal a
+    assert v.airframe.zd == pytest.approx(9.81 * (0.5 / 0.4905 - 1.0) * (1.0 - math.exp(-2.0)), rel=0.05), "0.5 climbs"
 
     ap = VehicleConfig(autopilot="ardupilot")
     assert ap.param_table().get("MOT_THST_HOVER") == pytest.approx(0.39)
