@@ -41,6 +41,7 @@ from dataclasses import dataclass
 from interfaces.mavlink import mavlink
 from sim_bridge.ap_attitude import AttitudeTargetShaper, angle_boost
 from sim_bridge.flavours import PX4, Flavour, ModeDef
+from sim_bridge.land_detector import ArduCopterLandDetector, Px4LandDetector
 from sim_bridge.params import ParamTable
 from sim_bridge.setpoints import OffboardSetpoint
 from sim_bridge.thrust_curve import ardupilot_actuator, px4_actuator
@@ -59,18 +60,23 @@ GUID_OPTIONS_THRUST_AS_THRUST = 1 << 3
 class EmulationParams:
     """Autopilot behaviour that is not a MAVLink parameter."""
 
-    land_detect_s: float = 0.5
-    """Time resting on the ground before the land detector says landed [s]."""
+    ardupilot_init_vz_m_s: float = 0.0
+    """ArduPilot: added to the vertical velocity (up) that pos_control's ``init_U_controller`` freezes as its
+    desired velocity (``sim_bridge.land_detector``). The real EKF's vz there is noise of either sign; the emulated
+    estimate's is exactly 0 on the ground. < 0 lets GUIDED_NOGPS with thrust detect a landing at thrust 0."""
     offboard_stream_min_s: float = 1.0
     """PX4: setpoints must have streamed this long before OFFBOARD is accepted [s]."""
     roll_yaw_tolerance_rad: float = 0.01
     """A setpoint whose roll, or yaw off the flight line, exceeds this is counted as ``roll_yaw_ignored``."""
 
     def __post_init__(self) -> None:
-        for name in ("land_detect_s", "offboard_stream_min_s", "roll_yaw_tolerance_rad"):
+        for name in ("offboard_stream_min_s", "roll_yaw_tolerance_rad"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        v = self.ardupilot_init_vz_m_s
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or abs(v) > 10:
+            raise ValueError(f"ardupilot_init_vz_m_s must be a finite number in [-10, 10], got {v!r}")
 
 
 class Demand:
@@ -127,14 +133,23 @@ class Autopilot:
         self.armed_t = t0
         self.failsafe: str | None = None
         self.landed = on_ground
+        """The land detector's verdict (PX4 ``landed``, ArduPilot ``land_complete``), not the physical contact."""
         self.took_off = not on_ground
-        self._ground_since: float | None = t0 if on_ground else None
         self._landed_since: float | None = t0 if on_ground else None
+        self.detector = Px4LandDetector(on_ground) if flavour is PX4 else ArduCopterLandDetector(on_ground)
+        self._ap_vel_desired = 0.0
+        """ArduPilot: pos_control's desired vertical velocity (up) [m/s]: frozen at the last init_U_controller while
+        GUIDED flies thrust, the climb-rate loop's reference otherwise (``sim_bridge.land_detector``)."""
+        self._ap_u_active = False
+        """ArduPilot: pos_control's U controller ran at the last step (``is_active_U``)."""
+        self._zdot = 0.0
         self.setpoint: OffboardSetpoint | None = None
         self.setpoint_t: float | None = None
         self._stream_start: float | None = None
         self._entry_t = t0
         self._ap_timed_out = False
+        self._ap_climb = False
+        self._ap_vz_sp = 0.0
         self.att = AttitudeTargetShaper()
         """ArduPilot: the attitude controller's own target (``sim_bridge.ap_attitude``)."""
         self._ap_desired = 0.0
@@ -161,7 +176,10 @@ class Autopilot:
             self._obl_action = int(p.get("COM_OBL_RC_ACT"))
             self._disarm_land = float(p.get("COM_DISARM_LAND"))
             self._disarm_prflt = float(p.get("COM_DISARM_PRFLT"))
+            self._spoolup = float(p.get("COM_SPOOLUP_TIME"))
             self._thr_mdl_fac = float(p.get("THR_MDL_FAC"))
+            self._lnd = {k: float(p.get(k)) for k in ("MPC_THR_MIN", "MPC_THR_HOVER", "MPC_MANTHR_MIN",
+                                                        "LNDMC_Z_VEL_MAX", "LNDMC_XY_VEL_MAX", "LNDMC_ROT_MAX")}
             self._thrust_as_thrust = True
             self._speed_up = self._speed_dn = 0.0
             self._disarm_delay = -1.0
@@ -178,6 +196,8 @@ class Autopilot:
             self._spin_min = float(p.get("MOT_SPIN_MIN"))
             self._spin_max = float(p.get("MOT_SPIN_MAX"))
             self._angle_boost = bool(int(p.get("ATC_ANGLE_BOOST")))
+            self.detector.mix_min = float(p.get("ATC_THR_MIX_MIN"))
+            self.detector.mix_max = float(p.get("ATC_THR_MIX_MAX"))
             self.att.configure(
                 float(p.get("ATC_ACCEL_P_MAX")),
                 float(p.get("ATC_INPUT_TC")),
@@ -255,6 +275,7 @@ class Autopilot:
             # keeps calling angle_control_run on the unchanged guided_angle_state: the previous setpoint goes on
             # being flown, not refreshed, until GUID_TIMEOUT after it (mode_guided.cpp, mode_guided_nogps.cpp).
             self._vel.reset()
+            self._ap_init_u()
 
     # -- commands ---------------------------------------------------------------------------------------------------
     def arming_problem(self, t: float) -> str | None:
@@ -283,15 +304,18 @@ class Autopilot:
                     return f.arm_denied
             self.armed = True
             self.armed_t = t
-            self.took_off = not on_ground
+            self.took_off = not self.landed
             self._vel.reset()
             self._event(_SEV_INFO, "Armed by external command" + (" (forced)" if forced else ""))
             return _ACCEPTED
         if not self.armed:
             return _ACCEPTED
         forced = magic == f.force_disarm_magic
-        if not forced and not on_ground:
-            self._event(_SEV_CRITICAL, "Disarming denied: not landed")
+        if not forced and not self.disarm_allowed():
+            # PX4 Commander::disarm: "Disarming denied: not landed"; AP_Arming_Copter::disarm refuses a GCS disarm
+            # while not land_complete (no STATUSTEXT)
+            if f is PX4:
+                self._event(_SEV_CRITICAL, "Disarming denied: not landed")
             return f.arm_denied
         self._disarm(t, "external command" + (" (forced)" if forced else ""))
         return _ACCEPTED
@@ -312,12 +336,21 @@ class Autopilot:
                 self.setpoint = None
                 self._entry_t = t
                 self._ap_timed_out = False
+                if not self._ap_u_active:  # ModeGuided::angle_control_start: init_U_controller if not active
+                    self._ap_init_u()
         if target is not self.mode or self.failsafe is not None:
             self._event(None, f"mode {self.mode.key} -> {target.key}")
         self.mode = target
         self.failsafe = None
         self._vel.reset()
         return _ACCEPTED
+
+    def disarm_allowed(self) -> bool:
+        """A non-forced MAVLink disarm is accepted: PX4 landed or maybe landed (Commander::disarm), ArduPilot
+        land_complete (AP_Arming_Copter::disarm)."""
+        if self.flavour is PX4:
+            return self.detector.landed.state or self.detector.maybe_landed.state
+        return self.detector.land_complete
 
     def _disarm(self, t: float, why: str) -> None:
         self.armed = False
@@ -340,11 +373,68 @@ class Autopilot:
         self._vel.reset()
 
     # -- the per-step update ----------------------------------------------------------------------------------------
-    def update(self, t: float, dt: float, z: float, zdot: float, theta: float, on_ground: bool) -> Demand:
-        d = self._update(t, dt, z, zdot, theta, on_ground)
-        if self.flavour is not PX4 and d.motors_on:
-            self._ardupilot_attitude(d, dt, theta, on_ground)
+    def update(
+        self, t: float, dt: float, z: float, zdot: float, theta: float, on_ground: bool, xdot: float = 0.0,
+        rate: float = 0.0,
+    ) -> Demand:
+        """One step. ``z``, ``zdot``, ``theta`` (and ``xdot``, ``rate`` = pitch rate) are the estimate; ``on_ground``
+        the physical contact (the land detector decides ``landed``)."""
+        self._ap_climb = False
+        d = self._update(t, dt, z, zdot, theta, on_ground, xdot, rate)
+        if self.flavour is not PX4:
+            if d.motors_on:
+                self._ardupilot_attitude(d, dt, theta, on_ground)
+            if self._ap_climb:
+                ref = self._vel.reference
+                self._ap_vel_desired = ref if ref is not None else self._ap_vz_sp
+            self._ap_u_active = self._ap_climb
         return d
+
+    def _ap_init_u(self) -> None:
+        """``AC_PosControl::init_U_controller``: the desired vertical velocity := the estimate's (+ the offset)."""
+        self._ap_vel_desired = self._zdot + self.emulation.ardupilot_init_vz_m_s
+
+    def _land_detect(self, t: float, dt: float, xdot: float, zdot: float, theta: float, rate: float) -> None:
+        """Run the flavour's land detector on the last step's outputs (``sim_bridge.land_detector``)."""
+        d = self.demand
+        thrust = d.thrust if (self.armed and d.motors_on) else 0.0
+        behaviour = self.mode.behaviour
+        det = self.detector
+        was = self.landed
+        if self.flavour is PX4:
+            climb = behaviour in ("hold", "land")
+            landed = det.update(t, dt, armed=self.armed, thrust=thrust, climb_rate_control=climb,
+                                in_descend=behaviour == "land", vx=xdot, vz=zdot, rate=rate, theta=theta,
+                                p=self._lnd)
+        else:
+            att = self.att
+            landed = det.update(dt, armed=self.armed, throttle=thrust, hover=self._hover,
+                                manual_throttle=behaviour == "manual", landing=behaviour == "land",
+                                angle_target=att.theta_t, angle_error=att.thrust_error, vx=xdot, vz=zdot,
+                                vel_desired_up=self._ap_vel_desired)
+        if landed == was:
+            return
+        self.landed = landed
+        if landed:
+            self._landed_since = t
+            if self.armed and self.took_off:
+                # PX4 Commander: mavlink_log_info "Landing detected"; ArduPilot logs LAND_COMPLETE (no STATUSTEXT)
+                self._event(_SEV_INFO if self.flavour is PX4 else None, "Landing detected")
+        else:
+            self._landed_since = None
+            if self.armed:
+                self.took_off = True
+                self._event(_SEV_INFO if self.flavour is PX4 else None, "Takeoff detected")
+
+    def _ap_take_off(self) -> None:
+        """ModeGuided::angle_control_run: landed with a positive thrust or climb rate -> set_land_complete(false),
+        init_U_controller (the spool-up to THROTTLE_UNLIMITED before it is not modelled)."""
+        self.detector.take_off()
+        self._ap_init_u()
+        self.landed = False
+        self._landed_since = None
+        self.took_off = True
+        self._event(None, "Takeoff detected")
 
     def _ardupilot_attitude(self, d: Demand, dt: float, theta: float, on_ground: bool) -> None:
         """ArduPilot flies its own attitude target (``sim_bridge.ap_attitude``): GUIDED body rates through
@@ -371,26 +461,13 @@ class Autopilot:
         d.rate_sp = att.rate_setpoint(theta, dt)
         d.theta_sp = att.theta_t
 
-    def _update(self, t: float, dt: float, z: float, zdot: float, theta: float, on_ground: bool) -> Demand:
+    def _update(
+        self, t: float, dt: float, z: float, zdot: float, theta: float, on_ground: bool, xdot: float, rate: float
+    ) -> Demand:
         if self.params.version != self._pversion:
             self._load_params()
-        # land detector
-        if on_ground:
-            gs = self._ground_since
-            if gs is None:
-                self._ground_since = gs = t
-            if not self.landed and t - gs >= self.emulation.land_detect_s - 1e-9:
-                self.landed = True
-                self._landed_since = t
-                if self.armed and self.took_off:
-                    self._event(_SEV_INFO, "Landing detected")
-        else:
-            if self._ground_since is not None:
-                self._ground_since = None
-                self.landed = False
-                self._landed_since = None
-            if self.armed:
-                self.took_off = True
+        self._zdot = zdot
+        self._land_detect(t, dt, xdot, zdot, theta, rate)
         mode = self.mode
         behaviour = mode.behaviour
         d = self.demand
@@ -413,6 +490,7 @@ class Autopilot:
                     self._ap_timed_out = True
                     self.setpoint = None
                     self._vel.reset()
+                    self._ap_init_u()
                     self.counters["failsafes"] += 1
                     self._event(_SEV_WARNING, "Guided: setpoint timeout, levelling, climb rate 0")
         # auto-disarm
@@ -422,8 +500,8 @@ class Autopilot:
         if (
             self.flavour is PX4
             and not self.took_off
-            and self._disarm_prflt >= 0
-            and t - self.armed_t >= self._disarm_prflt
+            and self._disarm_prflt > 0
+            and t - self.armed_t >= self._spoolup + self._disarm_prflt - 1e-9
         ):
             self.counters["auto_disarms"] += 1
             self._disarm(t, "auto disarm (no takeoff)")
@@ -446,6 +524,13 @@ class Autopilot:
                 d.use_rate = True
                 d.rate_sp = sp.pitch_rate_sp
             if self._thrust_as_thrust:
+                if self.flavour is not PX4 and self.landed:
+                    if sp.thrust > 0.0:
+                        self._ap_take_off()
+                    else:  # make_safe_ground_handling: ground idle; relax_U_controller re-initialises U
+                        self._ap_init_u()
+                        d.thrust = 0.0
+                        return d
                 d.thrust = sp.thrust
                 return d
             thr = sp.thrust
@@ -455,6 +540,11 @@ class Autopilot:
                 vz_sp = (thr - 0.5) * 2.0 * self._speed_up
             else:
                 vz_sp = (0.5 - thr) * 2.0 * -self._speed_dn
+            if self.flavour is not PX4:
+                self._ap_climb = True
+                self._ap_vz_sp = vz_sp
+                if self.landed and vz_sp > 0.0:
+                    self._ap_take_off()
             if on_ground and vz_sp <= 0.0:
                 self._vel.reset()
                 d.thrust = 0.0
@@ -474,6 +564,8 @@ class Autopilot:
     def _hold(self, d: Demand, dt: float, zdot: float, theta: float, on_ground: bool, vz_sp: float) -> Demand:
         d.use_rate = False
         d.theta_sp = 0.0
+        self._ap_climb = True
+        self._ap_vz_sp = vz_sp
         if on_ground and vz_sp <= 0.0:
             self._vel.reset()
             d.thrust = 0.0
@@ -484,7 +576,7 @@ class Autopilot:
     def _auto_disarm_due(self, t: float, behaviour: str) -> bool:
         since = self._landed_since if self._landed_since is not None else t
         if self.flavour is PX4:
-            if not self.took_off or self._disarm_land < 0:
+            if not self.took_off or self._disarm_land <= 0:
                 return False
             if t - since >= self._disarm_land - 1e-9:
                 self.counters["auto_disarms"] += 1

@@ -63,6 +63,15 @@ PX4_PARAMS = (
     ParamDef("MPC_LAND_SPEED", REAL32, 0.7, 0.1, 5.0, "descent rate of LAND [m/s]"),
     ParamDef("COM_DISARM_LAND", REAL32, 2.0, -1.0, 20.0, "auto-disarm delay after landing [s], < 0 off"),
     ParamDef("COM_DISARM_PRFLT", REAL32, 10.0, -1.0, 60.0, "auto-disarm delay when not taking off [s], < 0 off"),
+    # commander_params.c: the preflight auto-disarm waits COM_SPOOLUP_TIME + COM_DISARM_PRFLT after arming
+    ParamDef("COM_SPOOLUP_TIME", REAL32, 1.0, 0.0, 30.0, "motor spool-up time after arming [s]"),
+    # land detector (MulticopterLandDetector.cpp): multicopter_position_control_limits_params.c,
+    # multicopter_stabilized_mode_params.c, land_detector_params_mc.c
+    ParamDef("MPC_THR_MIN", REAL32, 0.12, 0.05, 0.5, "minimum collective thrust in climb-rate modes"),
+    ParamDef("MPC_MANTHR_MIN", REAL32, 0.08, 0.0, 1.0, "minimum manual thrust (the land detector's no-thrust mark)"),
+    ParamDef("LNDMC_Z_VEL_MAX", REAL32, 0.25, 0.01, 2.0, "land detector: max vertical speed on the ground [m/s]"),
+    ParamDef("LNDMC_XY_VEL_MAX", REAL32, 1.5, 0.01, 10.0, "land detector: max horizontal speed [m/s]"),
+    ParamDef("LNDMC_ROT_MAX", REAL32, 20.0, 0.1, 180.0, "land detector: max rotation rate [deg/s]"),
 )
 
 ARDUPILOT_PARAMS = (
@@ -82,6 +91,9 @@ ARDUPILOT_PARAMS = (
     ParamDef("ATC_RATE_FF_ENAB", INT8, 1, 0, 1, "body-frame rate feed-forward / input shaping enabled"),
     ParamDef("ATC_INPUT_TC", REAL32, 0.15, 0.0, 1.0, "attitude input time constant [s]"),
     ParamDef("ATC_ANG_PIT_P", REAL32, 4.5, 0.0, 12.0, "pitch angle P [1/s] (sqrt controller)"),
+    # AC_AttitudeControl_Multi.cpp THR_MIX_MIN / THR_MIX_MAX (the land detector needs the mix at its minimum)
+    ParamDef("ATC_THR_MIX_MIN", REAL32, 0.1, 0.1, 0.25, "throttle vs attitude priority when landing"),
+    ParamDef("ATC_THR_MIX_MAX", REAL32, 0.5, 0.5, 0.9, "throttle vs attitude priority in active flight"),
     ParamDef("GUID_TIMEOUT", REAL32, 3.0, 0.1, 5.0, "guided setpoint timeout [s]"),
     ParamDef("GUID_OPTIONS", INT32, 0, 0, 2**31 - 1, "guided options bitmask; bit 3 (8): SET_ATTITUDE_TARGET thrust"),
     ParamDef("LAND_SPEED", INT16, 50, 10, 500, "descent rate of LAND [cm/s]"),

@@ -110,7 +110,8 @@ class VehicleSim:
         dt = self.dt
         roll, pitch, yawo, rate = self.est
         ctrl = self.controller
-        d = self.autopilot.update(self.t_ns * 1e-9, dt, af.z, af.zd, pitch, af.on_ground) if self.powered else None
+        d = (self.autopilot.update(self.t_ns * 1e-9, dt, af.z, af.zd, pitch, af.on_ground, af.xd, rate)
+             if self.powered else None)
         if d is not None and d.motors_on:
             thrust = d.thrust
             u1 = af.motor.force(self.autopilot.actuator(thrust))

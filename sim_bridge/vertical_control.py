@@ -69,6 +69,11 @@ class ClimbRateController:
         self.integral = 0.0
         self._ref = None
 
+    @property
+    def reference(self) -> float | None:
+        """The ramped climb-rate setpoint of the last step [m/s, up] (None after a reset)."""
+        return self._ref
+
     def thrust(self, vz_sp_up: float, vz_up: float, theta: float, hover_thrust: float, dt: float) -> float:
         """Normalized collective thrust [0, 1] for a climb-rate setpoint [m/s, up positive].
 

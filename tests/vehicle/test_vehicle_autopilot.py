@@ -93,10 +93,12 @@ def test_px4_land_descends_levels_and_disarms():
 
 
 def test_px4_preflight_auto_disarm():
+    """Commander::handleAutoDisarm: not taken off since arming -> disarm after COM_SPOOLUP_TIME (1 s) +
+    COM_DISARM_PRFLT."""
     v = VehicleSim(cfg(params=(("COM_DISARM_PRFLT", 2.0),)))
     ap = v.autopilot
     assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_ACCEPTED
-    run(v, 1.9)
+    run(v, 2.9)
     assert ap.armed
     run(v, 0.2)
     assert not ap.armed and ap.counters["auto_disarms"] == 1

@@ -176,7 +176,7 @@ def test_px4_setpoint_rejects_unknown_command_timesync_params(px4):
     # parameters: the PX4 names, integer COM_OBL_RC_ACT bytewise-encoded
     c.conn.mav.param_request_list_send(1, 1)
     deadline = time.monotonic() + 2.0
-    while len(c.seen.params) < 7 and time.monotonic() < deadline:
+    while len(c.seen.params) < len(vehicle.params) and time.monotonic() < deadline:
         c.recv(0.05)
     names = set(c.seen.params)
     assert {"MPC_THR_HOVER", "COM_OF_LOSS_T", "COM_OBL_RC_ACT"} <= names
