@@ -17,7 +17,8 @@ from interfaces.signing_key import load_signing_key
 from interfaces.zenoh_session import DEFAULT_CONNECT, open_session
 from offboard.config import OffboardConfig, config_to_dict
 from offboard.flight_log import FlightLogWriter, default_log_path
-from offboard.loop import FlightResult, OffboardLoop
+from offboard.flight_result import FlightResult
+from offboard.loop import OffboardLoop
 from offboard.mavlink_link import MavlinkLink
 from offboard.missions import Mission, build_mission
 from offboard.mocap_input import MocapInput
@@ -27,7 +28,8 @@ SWITCH_INTERVAL_S = 0.0005
 
 
 def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | Path | None = None,
-        abort_requested: Callable[[], bool] = lambda: False, on_status: Callable[[dict], None] | None = None,
+        abort_requested: Callable[[], bool] = lambda: False, stop_requested: Callable[[], bool] = lambda: False,
+        on_status: Callable[[dict], None] | None = None,
         on_ready: Callable[[], None] | None = None, max_duration_s: float | None = None,
         zenoh_config_file: str | None = None) -> FlightResult:
     """Fly ``cfg`` (see ``offboard.config``) and return the result; the flight log is at ``result.log_path``."""
@@ -59,7 +61,8 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
         else:
             ticker = RealtimeTicker(cfg.rate_hz, cfg.dt_min_s, cfg.dt_max_s)
         loop = OffboardLoop(cfg, link=link, mocap=mocap, ticker=ticker, mission=mission, log=log,
-                            abort_requested=abort_requested, on_status=on_status, max_duration_s=max_duration_s)
+                            abort_requested=abort_requested, stop_requested=stop_requested, on_status=on_status,
+                            max_duration_s=max_duration_s)
         if on_ready is not None:
             on_ready()
         result = loop.run()

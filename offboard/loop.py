@@ -12,10 +12,11 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 from controllers.registry import get as get_law
-from controllers.types import Command, PlanarState, Reference
+from controllers.types import Reference
+from interfaces.frames import euler_from_quat
+from offboard.assist import HoverSettle
 from offboard.command_pipeline import CommandPipeline
 from offboard.command_runner import CommandRunner, Job
 from offboard.config import OffboardConfig
@@ -28,65 +29,26 @@ from offboard.failsafe import (
     fallback_descent_setpoint,
     land_failsafe_names,
 )
-from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine
+from offboard.flight_result import FlightResult, LoopStats, MissionTrace
+from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine, flight_outcome
+from offboard.landing import GroundReference, TouchdownDetector, disarm_step, spool_down_setpoint
 from offboard.missions import Mission, land_profile, takeoff_profile
+from offboard.request_edges import RequestEdges
 from offboard.setpoint import AttitudeSetpoint
+from offboard.stream_requests import StreamRequests, required_streams
+from offboard.tick_record import tick_record
 from offboard.ticker import REBOOT_BACKSTEP_MS
+from offboard.vehicle_prep import prepare_vehicle
 
 MAV_LANDED_STATE_ON_GROUND = 1
 AIRBORNE_M = 0.3
 GROUND_M = 0.05
 S = FlightState
-
-
-@dataclass
-class LoopStats:
-    ticks: int = 0
-    overruns: int = 0
-    sent: int = 0
-    send_errors: int = 0
-    law_errors: int = 0
-    nonfinite_commands: int = 0
-    thrust_clamps: int = 0
-    latency_ms: list[float] = field(default_factory=list)
-    """Capture of the pose used -> setpoint leaving the socket (wire clock; sim clock in lockstep)."""
-    compute_us: list[float] = field(default_factory=list)
-    """Wall time from the start of the tick to the send."""
-    jitter_ms: list[float] = field(default_factory=list)
-    """Real time only: tick start after its deadline."""
-    transport_ms: list[float] = field(default_factory=list)
-    """Per new pose: capture -> arrival at our Zenoh input (wire clock)."""
-    reaction_ms: list[float] = field(default_factory=list)
-    """Per new pose: arrival -> the first setpoint computed from it leaving the socket (waiting for the next tick
-    plus the tick's own time)."""
-
-
-@dataclass
-class MissionTrace:
-    """The mission phase, sampled each tick (mission time from 0): what ``pvtol demo`` scores."""
-
-    t: list[float] = field(default_factory=list)
-    state: list[tuple[float, ...]] = field(default_factory=list)
-    x_ref: list[float] = field(default_factory=list)
-    z_ref: list[float] = field(default_factory=list)
-    u1: list[float] = field(default_factory=list)
-    u2: list[float] = field(default_factory=list)
-    theta_d: list[float] = field(default_factory=list)
-    theta_sp: list[float] = field(default_factory=list)
-
-
-@dataclass
-class FlightResult:
-    outcome: str
-    """``completed``, ``failsafe``, ``crash``, ``pilot_override``, ``aborted`` or ``vehicle_lost``."""
-    final_state: str
-    failsafes: list[dict]
-    events: list[dict]
-    stats: LoopStats
-    trace: MissionTrace
-    mission_completed: bool
-    log_path: str | None = None
-    counters: dict = field(default_factory=dict)
+_REQUEST_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE})
+"""States in which missing streams are (re-)requested: before arming, where a command job delays nothing."""
+_GROUND_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE, S.ARMING})
+"""States in which a disarmed vehicle's mocap altitude is the ground reference."""
+_AIRBORNE = frozenset({S.TAKEOFF, S.MISSION, S.LAND})
 
 
 class OffboardLoop:
@@ -97,11 +59,18 @@ class OffboardLoop:
 
     def __init__(self, cfg: OffboardConfig, *, link, mocap, ticker, mission: Mission, log=None,
                  wire_clock_ns: Callable[[], int] = time.time_ns, abort_requested: Callable[[], bool] = lambda: False,
+                 stop_requested: Callable[[], bool] = lambda: False,
                  on_status: Callable[[dict], None] | None = None, max_duration_s: float | None = None) -> None:
         self.cfg = cfg
         self.link, self.mocap, self.ticker, self.mission, self.log = link, mocap, ticker, mission, log
         self.wire_clock_ns = wire_clock_ns
         self.abort_requested = abort_requested
+        self.stop_requested = stop_requested
+        self._abort_edges = RequestEdges(abort_requested)
+        self._stop_edges = RequestEdges(stop_requested)
+        self.ground = GroundReference()
+        self.settle = HoverSettle(cfg.assist)
+        self.touchdown = TouchdownDetector(cfg.landing)
         self.on_status = on_status
         self.lockstep = cfg.lockstep
         self.law = get_law(cfg.controller)
@@ -113,6 +82,8 @@ class OffboardLoop:
         """Law -> setpoint, built once the hover thrust is known (``_prepare``)."""
         self.hover_thrust: float | None = cfg.thrust.hover_thrust
         self.runner = CommandRunner(inline=self.lockstep)
+        self.streams = StreamRequests(required_streams(cfg.rate_hz, cfg.mavlink.attitude_min_rate_hz),
+                                      lockstep=self.lockstep)
         self._last_answer = None
         if self.lockstep and hasattr(ticker, "resend"):
             ticker.resend = self._resend_answer
@@ -142,13 +113,16 @@ class OffboardLoop:
         self._t_phase0 = 0.0
         self._mission_done_flag = False
         self._fallback_stream = False
-        self._outcome_failsafe = False
         self._pilot_override = False
         self._vehicle_lost = False
         self._vehicle_reboots = 0
         self._aborted_reason: str | None = None
         self._last_status = -1.0
         self._prev_failsafe_names: tuple[str, ...] = ()
+        self._was_armed = False
+        self._last_sp: AttitudeSetpoint | None = None
+        self._spool = (0.0, 0.0)  # (thrust, yaw) when SPOOL_DOWN began
+        self._disarm_steps: set[str] = set()
 
     # ------------------------------------------------------------------------------------------------ run
     def run(self) -> FlightResult:
@@ -166,7 +140,6 @@ class OffboardLoop:
                 if self.fsm is None:
                     self.fsm = FlightStateMachine(tick.t, self.cfg.sequence)
                     t_start = tick.t
-                    self._request_streams()
                 self._tick(tick)
                 if self.fsm.state.terminal:
                     break
@@ -180,20 +153,23 @@ class OffboardLoop:
 
     def _result(self) -> FlightResult:
         state = self.fsm.state if self.fsm is not None else S.WAIT_INPUTS
-        if self._vehicle_lost:
-            outcome = "vehicle_lost"
-        elif self._crashed:
-            outcome = "crash"
-        elif self._pilot_override:
-            outcome = "pilot_override"
-        elif self._outcome_failsafe:
-            outcome = "failsafe"
-        elif state is S.DONE and self._mission_done_flag:
-            outcome = "completed"
-        else:
-            outcome = "aborted"
+        outcome = flight_outcome(final_state=state, mission_completed=self._mission_done_flag,
+                                 failsafes=[f["kind"] for f in self.failsafes_seen],
+                                 pilot_override=self._pilot_override, vehicle_lost=self._vehicle_lost)
         return FlightResult(outcome, state.value, self.failsafes_seen, self.events, self.stats, self.trace,
-                            self._mission_done_flag, counters=self._counters())
+                            self._mission_done_flag, counters=self._counters(), landing=self._landing_outcome())
+
+    def _landing_outcome(self) -> str | None:
+        if not self._was_armed:
+            return None
+        if self._last_armed:
+            return "not_disarmed"
+        for step in ("forced_disarm", "autopilot_land"):
+            if step in self._disarm_steps:
+                return step
+        return "disarmed" if "disarmed" in self._disarm_steps else "auto_disarm"
+
+    _last_armed = False
 
     def _counters(self) -> dict:
         c = {"mocap_rejects": dict(self.mocap.rejects), "thrust_clamps": self.stats.thrust_clamps,
@@ -213,22 +189,12 @@ class OffboardLoop:
                                    "send_errors": v.send_errors}
         return c
 
-    def _request_streams(self) -> None:
-        """Ask for the messages the loop reads (ATTITUDE at the loop rate: in lockstep it is the sync message)."""
-        from interfaces.mavlink import mavlink as M
+    def _measure_stream(self, spec):
+        return self.link.message_rate(spec.msg_id)
 
-        rates = ((M.MAVLINK_MSG_ID_ATTITUDE, self.cfg.rate_hz), (M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 50.0),
-                 (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 30.0), (M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0))
-
-        def request() -> bool:
-            ok = True
-            for mid, hz in rates:
-                res = self.link.set_message_interval(mid, hz, timeout_s=self.cfg.mavlink.command_timeout_s,
-                                                     retries=self.cfg.mavlink.command_retries)
-                ok = ok and res.ok
-            return ok
-
-        self._jobs["streams"] = self.runner.submit("set_message_interval", request)
+    def _request_stream(self, spec):
+        return self.link.set_message_interval(spec.msg_id, spec.rate_hz, timeout_s=self.cfg.mavlink.command_timeout_s,
+                                              retries=self.cfg.mavlink.command_retries)
 
     # ------------------------------------------------------------------------------------------------ tick
     def _tick(self, tick) -> None:
@@ -239,6 +205,14 @@ class OffboardLoop:
         self._read_inputs(t, snap, now_capture_s)
         est = self.estimator.estimate(now_capture_s) if self.estimator.ready else None
         self._maybe_prepare(t, snap)
+        if self.fsm.state in _REQUEST_STATES:
+            self.streams.update(t, snap.connected, self._measure_stream, self._request_stream, self.runner.submit)
+        self._last_armed = snap.armed
+        self._was_armed = self._was_armed or snap.armed
+        if est is not None and not snap.armed and self.fsm.state in _GROUND_STATES:
+            self.ground.observe(est.state.z)
+        if self.fsm.state is S.DISARM:
+            self._disarm_fallbacks(t, snap, est)
 
         state = self.fsm.state
         flying = state.runs_law
@@ -262,7 +236,7 @@ class OffboardLoop:
             self._event(t, tr.as_event())
             if tr.old is S.MISSION and tr.new is S.LAND and inputs.mission_done:
                 self._mission_done_flag = True
-            self._on_enter(tr.new, t, snap, est)
+            self._on_enter(tr.new, t, snap, est, tr.old)
         state = self.fsm.state
 
         sp, cmd, ref, t_phase, thrust_clamped = self._setpoint(state, t, tick.dt, snap, est)
@@ -271,6 +245,7 @@ class OffboardLoop:
             try:
                 sent_ns = self.link.send_setpoint(sp, time_boot_ms=tick.answer_ms)
                 self._last_answer = (sp, tick.answer_ms)
+                self._last_sp = sp
                 self.stats.sent += 1
                 if self._stream_since is None:
                     self._stream_since = t
@@ -297,7 +272,7 @@ class OffboardLoop:
         if not self.lockstep and tick.index > 0:
             self.stats.jitter_ms.append(tick.late_s * 1e3)
         if state is S.MISSION and est is not None and cmd is not None:
-            self._trace(t_phase, est.state, ref, cmd, sp)
+            self.trace.record(t_phase, est.state, ref, cmd, self._theta_sp)
         self._log_tick(tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped, snap)
         self._status(t, state, est, latency_ms)
 
@@ -363,7 +338,7 @@ class OffboardLoop:
         MISSION, an altitude under ``GROUND_M`` or a landed report is a crash (outcome ``crash``)."""
         if est is None:
             return None
-        z = est.state.z
+        z = est.state.z - self.ground.z
         if z > AIRBORNE_M:
             self._airborne = True
         if not self._airborne or state not in (S.TAKEOFF, S.MISSION):
@@ -402,9 +377,20 @@ class OffboardLoop:
         if self.fsm.state is S.TAKEOFF and self._profile is not None and est is not None:
             takeoff_done = self._profile.is_settled(t - self._t_phase0, est.state.x, est.state.z,
                                                     self.cfg.mission.takeoff_tolerance_m)
+            if self.cfg.assist.assists_takeoff and self.pipeline is not None:
+                takeoff_done = self._settled(t, takeoff_done)
         mission_done = self.fsm.state is S.MISSION and t - self._t_phase0 >= self.mission.duration_s
-        abort = self._abort_edge() or self._aborted_reason is not None
+        abort = self._abort_edges() or self._aborted_reason is not None
+        touchdown = False
+        if self.fsm.state is S.LAND and est is not None:
+            touchdown = self.touchdown.update(t, est.state.z - self.ground.z, est.state.zdot)
+        streams_ok, streams_missing = True, ""
+        if self.fsm.state is S.WAIT_INPUTS and not self.streams.ok(self._measure_stream):
+            streams_ok = False
+            streams_missing = "; ".join(self.streams.problems(self._measure_stream, snap.flavour))
         return FlightInputs(
+            streams_ok=streams_ok, streams_missing=streams_missing, stop_requested=self._stop_edges(),
+            stop_done=self._job_finished("stop"), touchdown=touchdown,
             heartbeat_ok=self._fresh(self._t_heartbeat, t, fs.heartbeat_timeout_s) and self._prep_ok,
             mocap_fresh=self._fresh(self._t_mocap, t, fs.mocap_timeout_s) and est is not None,
             attitude_fresh=self._fresh(self._t_att, t, fs.attitude_timeout_s),
@@ -425,26 +411,47 @@ class OffboardLoop:
             except Exception:  # noqa: BLE001 - the next resend or the vehicle's own timeout takes over
                 self.stats.send_errors += 1
 
-    def _abort_edge(self) -> bool:
-        """A new abort request since the last tick (SIGINT, keypress): the state machine acts on each request once,
-        so a second Ctrl-C during our landing escalates to the autopilot's LAND. A callable with a ``count``
-        attribute (the CLI's flag) counts requests; a plain boolean callable gives one request per rising edge."""
-        count = getattr(self.abort_requested, "count", None)
-        if count is None:
-            now = bool(self.abort_requested())
-            edge = now and not self._abort_prev
-            self._abort_prev = now
-            return edge
-        edge = count > self._abort_count
-        self._abort_count = count
-        return edge
-
-    _abort_prev = False
-    _abort_count = 0
-
     def _job_failed(self, name: str) -> bool:
         job = self._jobs.get(name)
         return job is not None and job.done and not job.ok
+
+    def _settled(self, t: float, at_start: bool) -> bool:
+        """Assisted take-off: at the start point, hover until the hover-thrust estimate has converged."""
+        hover = self.pipeline.thrust_map.hover_thrust
+        dob = self.pipeline.disturbance
+        d = 0.0 if dob is None else dob.d
+        done, converged = self.settle.update(t, at_start, hover, d)
+        if done:
+            self._event(t, {"type": "hover_settled", "converged": converged, "hover_thrust": hover,
+                            "hover_thrust_initial": self.hover_thrust, "disturbance_m_s2": d,
+                            **({} if converged else {"reason": f"hover-thrust estimate not converged after "
+                                                               f"{self.cfg.assist.settle_max_s} s at the start"})})
+        return done
+
+    def _job_finished(self, name: str) -> bool:
+        job = self._jobs.get(name)
+        return job is not None and job.done
+
+    def _disarm_fallbacks(self, t: float, snap, est: PlanarEstimate | None) -> None:
+        """DISARM: the fallbacks of ``offboard.landing.disarm_step``, each once."""
+        resting = est is not None and self.touchdown.resting(est.state.z - self.ground.z, est.state.zdot)
+        step = disarm_step(self._disarm_steps, armed=snap.armed, disarm_ok=self._job_ok("disarm"),
+                           disarm_refused=self._job_failed("disarm"), resting=resting,
+                           time_in_state_s=self.fsm.time_in_state(t), cfg=self.cfg.landing)
+        if step is None:
+            return
+        self._disarm_steps.add(step.name)
+        if step.reason:
+            self._event(t, {"type": "landing", "step": step.name, "reason": step.reason})
+        kw = {"timeout_s": self.cfg.mavlink.command_timeout_s, "retries": self.cfg.mavlink.command_retries}
+        if step.name == "autopilot_land":
+            self._submit("handover", lambda: self.link.land(**kw))
+        elif step.name == "forced_disarm":
+            self._submit("force_disarm", lambda: self.link.disarm(force=True, **kw))
+
+    def _job_ok(self, name: str) -> bool:
+        job = self._jobs.get(name)
+        return job is not None and job.ok
 
     # ------------------------------------------------------------------------------------------------ sequence
     def _maybe_prepare(self, t: float, snap) -> None:
@@ -460,24 +467,18 @@ class OffboardLoop:
                 self._event(t, {"type": "prepared", **self._prep.result})
 
     def _prepare(self) -> dict:
-        info: dict = {"flavour": self.link.flavour}
-        if self.hover_thrust is None:
-            self.hover_thrust = float(self.link.read_hover_thrust())
-            info["hover_thrust_source"] = "vehicle"
-        else:
-            info["hover_thrust_source"] = "config"
-        if not 0.0 < self.hover_thrust < 1.0:
-            raise ValueError(f"hover thrust {self.hover_thrust} is outside (0, 1)")
-        info["hover_thrust"] = self.hover_thrust
-        if self.link.flavour == "ardupilot":
-            self.link.require_thrust_as_thrust()
-        self.pipeline = CommandPipeline(self.cfg, self.hover_thrust, law=self.law, params=self.params)
+        self.pipeline, info = prepare_vehicle(self.link, self.cfg, self.hover_thrust, law=self.law,
+                                              params=self.params)
+        self.hover_thrust = info["hover_thrust"]
         return info
 
     def _submit(self, name: str, fn) -> None:
         self._jobs[name] = self.runner.submit(name, fn)
 
-    def _on_enter(self, new: FlightState, t: float, snap, est: PlanarEstimate | None) -> None:
+    _stop_airborne = False
+
+    def _on_enter(self, new: FlightState, t: float, snap, est: PlanarEstimate | None,
+                  tr_old: FlightState | None = None) -> None:
         kw = {"timeout_s": self.cfg.mavlink.command_timeout_s, "retries": self.cfg.mavlink.command_retries}
         if new is S.ARMING:
             self._submit("arm", lambda: self.link.arm(**kw))
@@ -490,19 +491,36 @@ class OffboardLoop:
                 x, z = est.state.x, est.state.z
                 if new is S.TAKEOFF:
                     self.pipeline.engage(est)
+                    self.pipeline.ground_z = self.ground.z
+                    self._event(t, {"type": "ground", "z": self.ground.z, "samples": self.ground.samples})
                     self._profile = takeoff_profile((x, z), self.mission.start_position,
                                                     self.cfg.mission.takeoff_speed_mps, self.cfg.mission.ramp_s)
                 elif new is S.LAND:
-                    self._profile = land_profile((x, z), self.cfg.mission.land_speed_mps,
+                    self.touchdown.reset()
+                    self._profile = land_profile((x, z), self.cfg.mission.land_speed_mps, z_ground=self.ground.z,
+                                                 below_ground_m=self.cfg.landing.below_ground_m,
                                                  ramp_s=self.cfg.mission.ramp_s)
             if new is S.MISSION:
                 self._profile = None
+                if self.cfg.assist.assists_takeoff and est is not None:
+                    self.pipeline.engage(est)  # the law takes over at rest at its start: seed it there
+        elif new is S.SPOOL_DOWN:
+            last = self._last_sp
+            thrust = last.thrust if last is not None else 0.0
+            yaw = self.cfg.psi_line if last is None else euler_from_quat(last.q_frd_ned)[2]
+            self._spool = (thrust, yaw)
         elif new is S.DISARM:
             if snap.armed:
                 self._submit("disarm", lambda: self.link.disarm(**kw))
         elif new is S.FAILSAFE_LAND:
-            self._outcome_failsafe = True
+            self._disarm_steps.add("autopilot_land")
             self._submit("land", lambda: self.link.land(**kw))
+        elif new is S.STOPPING:
+            if tr_old in _AIRBORNE:
+                self._stop_airborne = True
+                self._submit("stop", lambda: self.link.land(**kw))
+            else:
+                self._submit("stop", lambda: self.link.disarm(**kw))
         elif new is S.PILOT_OVERRIDE:
             self._pilot_override = True
 
@@ -523,6 +541,15 @@ class OffboardLoop:
                 return sp, None, None, None, False
             # LAND accepted (or pending): the autopilot flies; lockstep still answers its sync.
             return (AttitudeSetpoint.idle(yaw) if self.lockstep else None), None, None, None, False
+        if state is S.SPOOL_DOWN:
+            thrust0, yaw0 = self._spool
+            sp = spool_down_setpoint(thrust0, self.fsm.time_in_state(t), self.cfg.sequence.spool_down_s, yaw0)
+            return sp, None, None, None, False
+        if state is S.STOPPING and self._stop_airborne and self.hover_thrust is not None:
+            # Until the autopilot's LAND takes over: level and descending (its own LAND then ignores us).
+            zdot = est.state.zdot if est is not None and self._fresh(self._t_mocap, t, 0.5) else None
+            sp = fallback_descent_setpoint(self.hover_thrust, yaw, self.cfg.failsafe.fallback_thrust_ratio, zdot)
+            return sp, None, None, None, False
         if state.runs_law and est is not None and self.pipeline is not None:
             return self._law_setpoint(state, t, dt, est)
         if state.sends_setpoints or self.lockstep:
@@ -534,7 +561,7 @@ class OffboardLoop:
     def _law_setpoint(self, state: FlightState, t: float, dt: float, est: PlanarEstimate):
         t_phase = t - self._t_phase0
         ref: Reference = self.mission.reference(t_phase) if state is S.MISSION else self._profile.reference(t_phase)
-        out = self.pipeline.step(t_phase, dt, est, ref)
+        out = self.pipeline.step(t_phase, dt, est, ref, assist=self._assisted(state))
         if out.law_error is not None:
             self.stats.law_errors += 1
             self._event(t, {"type": "law_error", "error": out.law_error})
@@ -548,18 +575,12 @@ class OffboardLoop:
             self._last_thrust_clamped = True
         return out.setpoint, out.command, ref, t_phase, out.thrust_clamped
 
-    # ------------------------------------------------------------------------------------------------ output
-    def _trace(self, t_phase: float, st: PlanarState, ref: Reference, cmd: Command, sp) -> None:
-        tr = self.trace
-        tr.t.append(t_phase)
-        tr.state.append(st.as_tuple())
-        tr.x_ref.append(ref.x_d)
-        tr.z_ref.append(ref.z_d)
-        tr.u1.append(cmd.u1)
-        tr.u2.append(cmd.u2)
-        tr.theta_d.append(math.nan if cmd.theta_d is None else cmd.theta_d)
-        tr.theta_sp.append(self._theta_sp)
+    def _assisted(self, state: FlightState) -> bool:
+        """The take-off controller flies this phase (``offboard.assist``), not the law under test."""
+        a = self.cfg.assist
+        return (state is S.TAKEOFF and a.assists_takeoff) or (state is S.LAND and a.assists_landing)
 
+    # ------------------------------------------------------------------------------------------------ output
     def _event(self, t: float, event: dict) -> None:
         event = {"t": t, **event}
         self.events.append(event)
@@ -573,34 +594,9 @@ class OffboardLoop:
                   snap) -> None:
         if self.log is None:
             return
-        pose = self._pose
-        att = snap.attitude
-        rec = {
-            "t": tick.t,
-            "index": tick.index,
-            "state": state.value,
-            "t_phase": t_phase,
-            "mission": state is S.MISSION,
-            "estimate": None if est is None else est.as_dict(),
-            "reference": None if ref is None else _ref_dict(ref),
-            "command": None if cmd is None else _cmd_dict(cmd),
-            "setpoint": None if sp is None else sp.as_dict(),
-            "thrust_clamped": thrust_clamped,
-            **({"hover_thrust": self.pipeline.thrust_map.hover_thrust}
-               if self.pipeline is not None and self.pipeline.hover_estimator is not None else {}),
-            "inputs": {
-                "pose_seq": None if pose is None else pose.seq,
-                "pose_t_capture_ns": None if pose is None else pose.t_capture_ns,
-                "attitude_time_boot_ms": None if att is None else att.time_boot_ms,
-                "attitude": None if att is None else [att.roll, att.pitch, att.yaw],
-                "armed": snap.armed,
-                "mode": snap.mode,
-                "in_offboard": snap.in_offboard,
-                "landed_state": snap.landed_state,
-            },
-            "timing": {"dt": tick.dt, "dt_raw": tick.dt_raw, "late_ms": tick.late_s * 1e3,
-                       "compute_us": compute_us, "latency_ms": latency_ms},
-        }
+        rec = tick_record(tick, state.value, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped,
+                          snap, self._pose, mission=state is S.MISSION, assist=self._assisted(state),
+                          pipeline=self.pipeline)
         self.log.log_tick(rec, log_time_ns=self._log_time_ns(tick.t))
 
     def _status(self, t: float, state, est, latency_ms) -> None:
@@ -611,12 +607,3 @@ class OffboardLoop:
                         "z": None if est is None else est.state.z, "latency_ms": latency_ms,
                         "ticks": self.stats.ticks, "overruns": self.ticker.overruns,
                         "mocap_rejects": sum(self.mocap.rejects.values())})
-
-
-def _ref_dict(r: Reference) -> dict:
-    return {"x_d": r.x_d, "z_d": r.z_d, "xdot_d": r.xdot_d, "xddot_d": r.xddot_d, "x3dot_d": r.x3dot_d,
-            "x4dot_d": r.x4dot_d, "zdot_d": r.zdot_d, "zddot_d": r.zddot_d, "z3dot_d": r.z3dot_d}
-
-
-def _cmd_dict(c: Command) -> dict:
-    return {"u1": c.u1, "u2": c.u2, "theta_d": c.theta_d, "thetadot_d": c.thetadot_d}

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from offboard.config import OffboardConfig
-from offboard.loop import FlightResult
+from offboard.flight_result import FlightResult
 from tools.metrics import scenario_metrics
 
 LAWS = ("lb", "nlb", "ns", "hsc")
@@ -191,6 +191,7 @@ def summarize(result: FlightResult, *, controller: str, params: str, rate_hz: fl
         "lockstep": lockstep,
         "metrics": metrics,
         "outcome": result.outcome,
+        "landing": result.landing,
         "failsafes": [f.get("kind", f.get("name")) for f in result.failsafes],
         "loop": {
             "rate_hz": rate_hz,
