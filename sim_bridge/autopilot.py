@@ -143,6 +143,14 @@ class Autopilot:
         self._ap_u_active = False
         """ArduPilot: pos_control's U controller ran at the last step (``is_active_U``)."""
         self._zdot = 0.0
+        self._ld_every = 1
+        """Steps per land-detector run: PX4 runs it on every vehicle_local_position (EKF2, 100 Hz), ArduCopter in
+        its 400 Hz main loop (FAST_TASK update_land_and_crash_detectors); set by ``set_step``."""
+        self._ld_k = 0
+        self._att_every = 1
+        """ArduPilot: steps per attitude-controller run (the 400 Hz main loop); the rate setpoint is held between."""
+        self._att_k = 0
+        self._att_rate_sp = 0.0
         self.setpoint: OffboardSetpoint | None = None
         self.setpoint_t: float | None = None
         self._stream_start: float | None = None
@@ -205,6 +213,12 @@ class Autopilot:
                 float(p.get("ATC_RATE_P_MAX")),
                 bool(int(p.get("ATC_RATE_FF_ENAB"))),
             )
+
+    def set_step(self, dt: float) -> None:
+        """The physics step [s]: the land detector and ArduPilot's attitude controller run at their own rates."""
+        period = 0.01 if self.flavour is PX4 else 0.0025
+        self._ld_every = max(1, int(period / dt + 0.5))
+        self._att_every = max(1, int(0.0025 / dt + 0.5))
 
     def actuator(self, thrust: float) -> float:
         """The collective motor command [0, 1] for a thrust demand: the flavour's thrust linearisation
@@ -443,22 +457,28 @@ class Autopilot:
         quaternion; the vehicle's rate loop gets the body-rate setpoint of ``attitude_controller_run_quat``. Angle
         boost on SET_ATTITUDE_TARGET thrust (``set_throttle_out(thrust, true, ...)``), ATC_ANGLE_BOOST."""
         att = self.att
-        if on_ground:
-            att.relax(theta)  # landed: make_safe_ground_handling / zero_throttle_and_relax_ac relax the target
-        else:
-            sp = self.setpoint
-            if self.mode.behaviour == "offboard" and sp is not None and not self._ap_timed_out:
+        sp = self.setpoint
+        guided = self.mode.behaviour == "offboard" and sp is not None and not self._ap_timed_out
+        k = self._att_k + 1
+        if k >= self._att_every:
+            h = dt * k
+            k = 0
+            if on_ground:
+                att.relax(theta)  # landed: make_safe_ground_handling / zero_throttle_and_relax_ac relax the target
+            elif guided:
                 if sp.kind == "rates":
-                    att.rates(sp.pitch_rate_sp, dt)
+                    att.rates(sp.pitch_rate_sp, h)
                 else:
-                    att.quaternion(self._ap_desired, sp.rate_ff, dt)
+                    att.quaternion(self._ap_desired, sp.rate_ff, h)
                     self._ap_desired = att.theta_des
-                if self._thrust_as_thrust and self._angle_boost:
-                    d.thrust = angle_boost(d.thrust, att.theta_t, theta)
             else:
-                att.quaternion(0.0, 0.0, dt)
+                att.quaternion(0.0, 0.0, h)
+            self._att_rate_sp = att.rate_setpoint(theta, h)
+        self._att_k = k
+        if guided and not on_ground and self._thrust_as_thrust and self._angle_boost:
+            d.thrust = angle_boost(d.thrust, att.theta_t, theta)
         d.use_rate = True
-        d.rate_sp = att.rate_setpoint(theta, dt)
+        d.rate_sp = self._att_rate_sp
         d.theta_sp = att.theta_t
 
     def _update(
@@ -467,7 +487,11 @@ class Autopilot:
         if self.params.version != self._pversion:
             self._load_params()
         self._zdot = zdot
-        self._land_detect(t, dt, xdot, zdot, theta, rate)
+        k = self._ld_k + 1
+        if k >= self._ld_every:
+            self._land_detect(t, dt * k, xdot, zdot, theta, rate)
+            k = 0
+        self._ld_k = k
         mode = self.mode
         behaviour = mode.behaviour
         d = self.demand

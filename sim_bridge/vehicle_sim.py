@@ -81,11 +81,18 @@ class VehicleSim:
             start_in_offboard=cfg.sim.start_in_offboard,
         )
         self._vertical = self.autopilot.vertical
+        self.autopilot.set_step(self.dt)
         self.estimator = AttitudeEstimator(cfg.sensors)
         self._bias = cfg.sensors.attitude_bias_rad
         self.battery = Battery(cfg.battery)
         self._mg = plant_params.m * plant_params.g
         self._J = cfg.airframe.autopilot_inertia_kgm2
+        self._fmax = plant_params.f_max
+        self._l = plant_params.l
+        self._keep_collective = self.flavour.name == "ardupilot"
+        """ArduPilot desaturates its mixer keeping the collective (PX4's sequential desaturation, airmode off, ends
+        with one motor at each limit for the PVTOL's two motors, which the plant's per-motor clip reproduces)."""
+        self._desat = False
         """The torque scale of the attitude loop: the inertia it is tuned for (the true one unless configured)."""
         self.powered = True
         """False while the autopilot is down (``[sim] reboot_at_s``): motors off, no demand computed."""
@@ -123,11 +130,24 @@ class VehicleSim:
             else:
                 rate_sp = d.rate_sp if d.use_rate else ctrl.rate_setpoint(d.theta_sp, pitch)
                 u2 = self._J * ctrl.angular_accel(rate_sp, rate, dt)
+                fmax = self._fmax
+                if fmax is not None and self._keep_collective:
+                    # ArduPilot's mixer (AP_MotorsMatrix::output_armed_stabilizing): when the pitch demand does
+                    # not fit between the motor limits it is scaled down (rpy_scale) and the collective kept, instead
+                    # of one motor clipping and the collective jumping up with the torque
+                    half = 0.5 * u1
+                    room = half if half < fmax - half else fmax - half
+                    lim = 2.0 * self._l * (room if room > 0.0 else 0.0)
+                    if u2 > lim:
+                        u2, self._desat = lim, True
+                    elif u2 < -lim:
+                        u2, self._desat = -lim, True
         else:
             ctrl.reset()
             thrust = u1 = u2 = 0.0
         af.step(u1, u2, dt)
-        ctrl.saturated = self._vertical.saturated = af.clipped
+        ctrl.saturated = self._vertical.saturated = af.clipped or self._desat
+        self._desat = False
         self.thrust_cmd = thrust
         self.u1_cmd = u1
         self.u2_cmd = u2
@@ -175,6 +195,7 @@ class VehicleSim:
             start_in_offboard=False,
         )
         self._vertical = self.autopilot.vertical
+        self.autopilot.set_step(self.dt)
         self.thrust_cmd = self.u1_cmd = self.u2_cmd = 0.0
         if self._delay is not None:
             self._delay = DelayLine(self._delay_n)

@@ -150,3 +150,23 @@ def test_angle_boost_on_set_attitude_target_thrust():
     _run(off, 2.0, _att(theta, 0.367))
     accel = (off.airframe.zd - zd1) / 2.0
     assert accel == pytest.approx(9.81 * (math.cos(theta) - 1.0), rel=0.05), "without it the vehicle sinks"
+
+
+def test_saturating_pitch_demand_keeps_the_collective():
+    """AP_MotorsMatrix::output_armed_stabilizing: a roll/pitch demand that does not fit between the motor limits is
+    scaled down (rpy_scale) around the throttle, which is kept; one motor clipping on its own would raise the
+    collective with the torque (the SITL quad's thrust-to-weight 2.7 leaves 36 % of headroom on one motor pair)."""
+    v = _sim()
+    _run(v, 0.5, _att(0.0, 0.367))
+    sp = _att(0.3, 0.367 * math.cos(0.3))  # the boost gives back 0.367 at the target tilt
+    peak = 0.0
+    for k in range(1000):
+        if k % 4 == 0:
+            v.autopilot.on_setpoint(v.t, sp)
+        v.step()
+        peak = max(peak, abs(v.airframe.zd))
+    assert v.airframe.clip_count == 0, "the torque was scaled before any motor pair hit its limit"
+    assert v.airframe.th == pytest.approx(0.3, abs=0.01)
+    # what is left is the boost leading the tilt (1/cos of the target, 0.37 m/s); one motor pair clipping on its own
+    # adds 1.7 m/s
+    assert peak < 0.5, "the collective did not jump with the torque"

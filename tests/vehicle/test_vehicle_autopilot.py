@@ -84,7 +84,7 @@ def test_px4_land_descends_levels_and_disarms():
     assert v.airframe.zd == pytest.approx(-1.0, abs=0.15)
     assert abs(v.airframe.th) < 0.01
     assert ap.landed_state() == M.MAV_LANDED_STATE_LANDING
-    run(v, 4.0)
+    run(v, 5.0)  # touchdown ~4.3 s, PX4's land detector (3 x 1/3 s) then COM_DISARM_LAND 1 s
     assert v.airframe.on_ground and ap.landed and not ap.armed
     assert ap.landed_state() == M.MAV_LANDED_STATE_ON_GROUND
     texts = [t for _, t in ap.events]
