@@ -16,8 +16,10 @@ Behaviour per mode (flavour modes map onto these in ``sim_bridge.flavours``):
 - ``manual`` (ArduPilot STABILIZE): there is no RC, so throttle is zero.
 
 Offboard signal (PX4 ``COM_OF_LOSS_T``, ArduPilot ``GUID_TIMEOUT``): the signal is *valid* while the newest accepted
-setpoint is younger than the timeout. PX4 accepts OFFBOARD (and arming in OFFBOARD) only once the signal has been
-valid for ``offboard_stream_min_s`` (1 s) without a gap longer than the timeout. Loss while armed in offboard:
+setpoint is younger than the timeout. PX4 takes any mode while disarmed (``UserModeIntention::change``: "Always
+allow mode change while disarmed"); armed, OFFBOARD needs the signal (``OffboardChecks::checkAndReport``: an
+offboard_control_mode younger than COM_OF_LOSS_T), and so does arming in OFFBOARD (a mode requirement). There is no
+minimum streaming time in PX4 (``offboard_stream_min_s``, default 0, adds one). Loss while armed in offboard:
 
 - PX4: ``COM_OBL_RC_ACT`` -> 4 Land (default here), 5 Hold, 6/7 disarm; 0-3 need RC or a position estimate and fall
   back to Land. The mode changes (the heartbeat shows it), a STATUSTEXT tells, and the failsafe holds until the next
@@ -64,8 +66,9 @@ class EmulationParams:
     """ArduPilot: added to the vertical velocity (up) that pos_control's ``init_U_controller`` freezes as its
     desired velocity (``sim_bridge.land_detector``). The real EKF's vz there is noise of either sign; the emulated
     estimate's is exactly 0 on the ground. < 0 lets GUIDED_NOGPS with thrust detect a landing at thrust 0."""
-    offboard_stream_min_s: float = 1.0
-    """PX4: setpoints must have streamed this long before OFFBOARD is accepted [s]."""
+    offboard_stream_min_s: float = 0.0
+    """PX4: setpoints must also have streamed this long before an armed vehicle accepts OFFBOARD [s] (0, as PX4:
+    a recent setpoint is enough; the folklore "stream for 1 s first" is a client-side habit)."""
     roll_yaw_tolerance_rad: float = 0.01
     """A setpoint whose roll, or yaw off the flight line, exceeds this is counted as ``roll_yaw_ignored``."""
 
@@ -342,7 +345,7 @@ class Autopilot:
             return refused_result
         target = f.mode(key)
         if target.behaviour == "offboard" and target is not self.mode:
-            if f is PX4 and not self.offboard_available(t):
+            if f is PX4 and self.armed and not self.offboard_available(t):
                 self.counters["mode_rejected"] += 1
                 self._event(_SEV_CRITICAL, "Offboard not possible: no setpoint stream")
                 return f.mode_rejected

@@ -37,17 +37,21 @@ def in_air(autopilot="px4", params=(), z=5.0, **kw) -> VehicleSim:
     )
 
 
-def test_px4_offboard_needs_one_second_of_continuous_stream():
+def test_px4_mode_changes_follow_user_mode_intention():
+    """Commander.cpp DO_SET_MODE -> UserModeIntention::change: any mode while disarmed (also OFFBOARD without a
+    setpoint: the real SIH SITL's transcript says ACCEPTED); armed, OFFBOARD must be able to run, i.e. an
+    offboard_control_mode younger than COM_OF_LOSS_T (OffboardChecks::checkAndReport): no minimum streaming time.
+    Arming in OFFBOARD needs the signal too (a mode requirement). (This vehicle used to require 1 s of stream.)"""
     v = VehicleSim(cfg())
     ap = v.autopilot
-    run(v, 0.5, sp())
+    assert ap.command_mode(v.t, "OFFBOARD", 1) == M.MAV_RESULT_ACCEPTED  # disarmed, no setpoint ever
+    assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    run(v, 0.02, sp())
+    assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_ACCEPTED
+    assert ap.command_mode(v.t, "HOLD", 1) == M.MAV_RESULT_ACCEPTED
+    run(v, 1.2)  # armed in HOLD, no setpoint for longer than COM_OF_LOSS_T (1 s)
     assert ap.command_mode(v.t, "OFFBOARD", 1) == M.MAV_RESULT_TEMPORARILY_REJECTED
-    run(v, 0.6, sp())
-    assert ap.offboard_available(v.t)
-    run(v, 1.2)  # a gap longer than COM_OF_LOSS_T (1 s): the stream restarts
-    run(v, 0.5, sp())
-    assert not ap.offboard_available(v.t)
-    run(v, 0.6, sp())
+    run(v, 0.02, sp())
     assert ap.command_mode(v.t, "OFFBOARD", 1) == M.MAV_RESULT_ACCEPTED
     assert ap.mode.key == "OFFBOARD"
 

@@ -48,14 +48,14 @@ def test_px4_flight_offboard_entry_thrust_pitch_failsafe_land(px4):
     assert hb.system_status == M.MAV_STATE_STANDBY
     assert drv.lk_seq == -1  # no mocap in this test
 
-    assert c.arm() == M.MAV_RESULT_ACCEPTED
-    # OFFBOARD without a setpoint stream: TEMPORARILY_REJECTED, and a STATUSTEXT says why
+    assert c.arm() == M.MAV_RESULT_ACCEPTED  # armed in Hold
+    # armed, OFFBOARD needs a setpoint younger than COM_OF_LOSS_T (0.5 s here): after 0.6 s of refused ones,
+    # TEMPORARILY_REJECTED, and a STATUSTEXT says why (UserModeIntention::change, OffboardChecks)
+    drv.run_until(0.6, lambda t: NO_SETPOINT)
     assert c.set_mode(6) == M.MAV_RESULT_TEMPORARILY_REJECTED
-    drv.run_until(0.6, lambda t: (0.0, 0.0))
-    assert c.set_mode(6) == M.MAV_RESULT_TEMPORARILY_REJECTED, "0.6 s of stream is not enough"
-    drv.run_until(1.1, lambda t: (0.0, 0.0))
+    drv.step(lambda t: (0.0, 0.0))  # a recent setpoint is all it takes: no minimum streaming time
     assert c.set_mode(6) == M.MAV_RESULT_ACCEPTED
-    assert any("Offboard not possible" in t for t in c.seen.texts)
+    assert any("Offboard not possible" in t for t in c.seen.texts)  # sent at the sync point after the refusal
     drv.step(lambda t: (0.0, 0.0))
     assert _alt(c) == pytest.approx(0.0, abs=1e-6), "idle thrust: the vehicle rests on the ground"
 
