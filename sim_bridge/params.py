@@ -5,11 +5,16 @@ PX4: ``MPC_THR_HOVER`` (hover thrust the autopilot believes, REAL32), ``COM_OF_L
 ``COM_DISARM_PRFLT`` (auto-disarm delays after landing / without take-off [s], < 0 disables).
 ArduPilot: ``MOT_THST_HOVER`` (REAL32), ``GUID_TIMEOUT`` [s], ``GUID_OPTIONS`` (INT32 bitmask; bit 3 = thrust is
 thrust), ``LAND_SPEED`` [cm/s] (INT16), ``WPNAV_SPEED_UP`` / ``WPNAV_SPEED_DN`` [cm/s] (scale of the
-thrust-as-climb-rate reading), ``DISARM_DELAY`` [s] (INT8, 0 disables).
+thrust-as-climb-rate reading), ``DISARM_DELAY`` [s] (INT8, 0 disables), ``MAV1_EXT_STAT`` / ``MAV1_POSITION`` /
+``MAV1_EXTRA1`` (INT16 stream group rates [Hz] at boot, 0 as on Copter; ``sim_bridge.streams``).
 
-Deviations from the real defaults, on purpose: ``COM_OBL_RC_ACT`` defaults to 4 (Land) instead of PX4's 0
-(Position), which needs RC and a position estimate this vehicle does not have; the hover parameters default to the
-airframe's true hover thrust (so a mismatch is something a test asks for). ``PARAM_SET`` values outside the
+The hover parameters default to the real ones, which are NOT the simulated airframes' true hover thrust, as on
+the real SITLs: MPC_THR_HOVER 0.5 (SIH hovers at 0.4905), MOT_THST_HOVER 0.39 (copter.parm; the SITL quad hovers at
+~0.367). The thrust curves: PX4 ``THR_MDL_FAC`` (0, linear), ArduPilot ``MOT_THST_EXPO`` 0.65, ``MOT_SPIN_MIN``
+0.15, ``MOT_SPIN_MAX`` 0.95 (``sim_bridge.thrust_curve``).
+
+Deviation from the real defaults, on purpose: ``COM_OBL_RC_ACT`` defaults to 4 (Land) instead of PX4's 0
+(Position), which needs RC and a position estimate this vehicle does not have. ``PARAM_SET`` values outside the
 ``[minimum, maximum]`` below are refused (the reply carries the unchanged value): real autopilots store almost
 anything, but a zero hover thrust would only crash the emulation.
 
@@ -51,21 +56,55 @@ class ParamDef:
 
 PX4_PARAMS = (
     ParamDef("MPC_THR_HOVER", REAL32, 0.5, 0.05, 0.95, "hover thrust the autopilot assumes (normalized)"),
+    # mixer_module/motor_params.c; FunctionMotors::updateValues: 0 = thrust is linear in the motor command
+    ParamDef("THR_MDL_FAC", REAL32, 0.0, 0.0, 1.0, "thrust model factor: rel_thrust = f u^2 + (1 - f) u"),
     ParamDef("COM_OF_LOSS_T", REAL32, 1.0, 0.0, 60.0, "offboard signal loss timeout [s]"),
     ParamDef("COM_OBL_RC_ACT", INT32, 4, 0, 7, "offboard loss action: 0-3 -> Land (no RC), 4 Land, 5 Hold, 6-7 off"),
     ParamDef("MPC_LAND_SPEED", REAL32, 0.7, 0.1, 5.0, "descent rate of LAND [m/s]"),
     ParamDef("COM_DISARM_LAND", REAL32, 2.0, -1.0, 20.0, "auto-disarm delay after landing [s], < 0 off"),
     ParamDef("COM_DISARM_PRFLT", REAL32, 10.0, -1.0, 60.0, "auto-disarm delay when not taking off [s], < 0 off"),
+    # commander_params.c: the preflight auto-disarm waits COM_SPOOLUP_TIME + COM_DISARM_PRFLT after arming
+    ParamDef("COM_SPOOLUP_TIME", REAL32, 1.0, 0.0, 30.0, "motor spool-up time after arming [s]"),
+    # land detector (MulticopterLandDetector.cpp): multicopter_position_control_limits_params.c,
+    # multicopter_stabilized_mode_params.c, land_detector_params_mc.c
+    ParamDef("MPC_THR_MIN", REAL32, 0.12, 0.05, 0.5, "minimum collective thrust in climb-rate modes"),
+    ParamDef("MPC_MANTHR_MIN", REAL32, 0.08, 0.0, 1.0, "minimum manual thrust (the land detector's no-thrust mark)"),
+    ParamDef("LNDMC_Z_VEL_MAX", REAL32, 0.25, 0.01, 2.0, "land detector: max vertical speed on the ground [m/s]"),
+    ParamDef("LNDMC_XY_VEL_MAX", REAL32, 1.5, 0.01, 10.0, "land detector: max horizontal speed [m/s]"),
+    ParamDef("LNDMC_ROT_MAX", REAL32, 20.0, 0.1, 180.0, "land detector: max rotation rate [deg/s]"),
 )
 
 ARDUPILOT_PARAMS = (
-    ParamDef("MOT_THST_HOVER", REAL32, 0.5, 0.05, 0.95, "hover thrust the autopilot assumes (normalized)"),
+    # Tools/autotest/default_params/copter.parm (the SITL's defaults; the firmware's AP_MOTORS_THST_HOVER_DEFAULT
+    # is 0.35): the SITL quad really hovers at ~0.367
+    ParamDef("MOT_THST_HOVER", REAL32, 0.39, 0.05, 0.95, "hover thrust the autopilot assumes (normalized)"),
+    # AP_Motors_Thrust_Linearization.cpp THRST_LIN_*_DEFAULT (copter.parm sets MOT_THST_EXPO 0.65 too)
+    ParamDef("MOT_THST_EXPO", REAL32, 0.65, -1.0, 1.0, "thrust curve exponent (0 linear, 1 second order)"),
+    ParamDef("MOT_SPIN_MIN", REAL32, 0.15, 0.0, 0.45, "motor command where thrust starts (of the output range)"),
+    ParamDef("MOT_SPIN_MAX", REAL32, 0.95, 0.5, 1.0, "motor command where thrust saturates (of the output range)"),
+    # AC_AttitudeControl.cpp var_info (defaults AC_ATTITUDE_CONTROL_*_DEFAULT; the INPUT_TC and ANG_*_P of Copter)
+    ParamDef("ATC_ANGLE_BOOST", INT8, 1, 0, 1, "angle boost: SET_ATTITUDE_TARGET thrust / cos(target tilt)"),
+    ParamDef("ATC_ACCEL_P_MAX", REAL32, 110000.0, 0.0, 180000.0, "pitch acceleration limit [cdeg/s^2], 0 off"),
+    ParamDef("ATC_ACCEL_R_MAX", REAL32, 110000.0, 0.0, 180000.0, "roll acceleration limit [cdeg/s^2] (no roll here)"),
+    ParamDef("ATC_ACCEL_Y_MAX", REAL32, 27000.0, 0.0, 72000.0, "yaw acceleration limit [cdeg/s^2] (no yaw here)"),
+    ParamDef("ATC_RATE_P_MAX", REAL32, 0.0, 0.0, 1080.0, "pitch rate limit [deg/s], 0 off"),
+    ParamDef("ATC_RATE_FF_ENAB", INT8, 1, 0, 1, "body-frame rate feed-forward / input shaping enabled"),
+    ParamDef("ATC_INPUT_TC", REAL32, 0.15, 0.0, 1.0, "attitude input time constant [s]"),
+    ParamDef("ATC_ANG_PIT_P", REAL32, 4.5, 0.0, 12.0, "pitch angle P [1/s] (sqrt controller)"),
+    # AC_AttitudeControl_Multi.cpp THR_MIX_MIN / THR_MIX_MAX (the land detector needs the mix at its minimum)
+    ParamDef("ATC_THR_MIX_MIN", REAL32, 0.1, 0.1, 0.25, "throttle vs attitude priority when landing"),
+    ParamDef("ATC_THR_MIX_MAX", REAL32, 0.5, 0.5, 0.9, "throttle vs attitude priority in active flight"),
     ParamDef("GUID_TIMEOUT", REAL32, 3.0, 0.1, 5.0, "guided setpoint timeout [s]"),
     ParamDef("GUID_OPTIONS", INT32, 0, 0, 2**31 - 1, "guided options bitmask; bit 3 (8): SET_ATTITUDE_TARGET thrust"),
     ParamDef("LAND_SPEED", INT16, 50, 10, 500, "descent rate of LAND [cm/s]"),
     ParamDef("WPNAV_SPEED_UP", REAL32, 250.0, 10.0, 1000.0, "climb rate at thrust 1.0 (climb-rate reading) [cm/s]"),
     ParamDef("WPNAV_SPEED_DN", REAL32, 150.0, 10.0, 500.0, "descent rate at thrust 0.0 (climb-rate reading) [cm/s]"),
     ParamDef("DISARM_DELAY", INT8, 10, 0, 127, "auto-disarm delay on the ground [s], 0 off"),
+    # GCS_MAVLink_Parameters.cpp: stream group rates of the first MAVLink link (SERIAL0), AP_Int16 [Hz], 0 for
+    # Copter (AP_MAV_DEFAULT_STREAM_RATE_*), read at boot (@RebootRequired); REQUEST_DATA_STREAM sets them.
+    ParamDef("MAV1_EXT_STAT", INT16, 0, 0, 32767, "EXTENDED_STATUS group rate (SYS_STATUS) at boot [Hz]"),
+    ParamDef("MAV1_POSITION", INT16, 0, 0, 32767, "POSITION group rate (LOCAL_POSITION_NED) at boot [Hz]"),
+    ParamDef("MAV1_EXTRA1", INT16, 0, 0, 32767, "EXTRA1 group rate (ATTITUDE) at boot [Hz]"),
 )
 
 _DEFS = {"px4": PX4_PARAMS, "ardupilot": ARDUPILOT_PARAMS}

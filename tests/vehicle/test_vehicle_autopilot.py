@@ -37,17 +37,21 @@ def in_air(autopilot="px4", params=(), z=5.0, **kw) -> VehicleSim:
     )
 
 
-def test_px4_offboard_needs_one_second_of_continuous_stream():
+def test_px4_mode_changes_follow_user_mode_intention():
+    """Commander.cpp DO_SET_MODE -> UserModeIntention::change: any mode while disarmed (also OFFBOARD without a
+    setpoint: the real SIH SITL's transcript says ACCEPTED); armed, OFFBOARD must be able to run, i.e. an
+    offboard_control_mode younger than COM_OF_LOSS_T (OffboardChecks::checkAndReport): no minimum streaming time.
+    Arming in OFFBOARD needs the signal too (a mode requirement). (This vehicle used to require 1 s of stream.)"""
     v = VehicleSim(cfg())
     ap = v.autopilot
-    run(v, 0.5, sp())
+    assert ap.command_mode(v.t, "OFFBOARD", 1) == M.MAV_RESULT_ACCEPTED  # disarmed, no setpoint ever
+    assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    run(v, 0.02, sp())
+    assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_ACCEPTED
+    assert ap.command_mode(v.t, "HOLD", 1) == M.MAV_RESULT_ACCEPTED
+    run(v, 1.2)  # armed in HOLD, no setpoint for longer than COM_OF_LOSS_T (1 s)
     assert ap.command_mode(v.t, "OFFBOARD", 1) == M.MAV_RESULT_TEMPORARILY_REJECTED
-    run(v, 0.6, sp())
-    assert ap.offboard_available(v.t)
-    run(v, 1.2)  # a gap longer than COM_OF_LOSS_T (1 s): the stream restarts
-    run(v, 0.5, sp())
-    assert not ap.offboard_available(v.t)
-    run(v, 0.6, sp())
+    run(v, 0.02, sp())
     assert ap.command_mode(v.t, "OFFBOARD", 1) == M.MAV_RESULT_ACCEPTED
     assert ap.mode.key == "OFFBOARD"
 
@@ -80,10 +84,11 @@ def test_px4_land_descends_levels_and_disarms():
     run(v, 0.3, sp(0.1, 0.52))
     assert ap.command_mode(v.t, "LAND", 1) == M.MAV_RESULT_ACCEPTED
     run(v, 2.0)
-    assert v.airframe.zd == pytest.approx(-1.0, abs=0.1)
+    # SIH's drag (1 N/(m/s)) costs the climb-rate loop ~0.1 m/s until its integral catches up
+    assert v.airframe.zd == pytest.approx(-1.0, abs=0.15)
     assert abs(v.airframe.th) < 0.01
     assert ap.landed_state() == M.MAV_LANDED_STATE_LANDING
-    run(v, 4.0)
+    run(v, 5.0)  # touchdown ~4.3 s, PX4's land detector (3 x 1/3 s) then COM_DISARM_LAND 1 s
     assert v.airframe.on_ground and ap.landed and not ap.armed
     assert ap.landed_state() == M.MAV_LANDED_STATE_ON_GROUND
     texts = [t for _, t in ap.events]
@@ -92,10 +97,12 @@ def test_px4_land_descends_levels_and_disarms():
 
 
 def test_px4_preflight_auto_disarm():
+    """Commander::handleAutoDisarm: not taken off since arming -> disarm after COM_SPOOLUP_TIME (1 s) +
+    COM_DISARM_PRFLT."""
     v = VehicleSim(cfg(params=(("COM_DISARM_PRFLT", 2.0),)))
     ap = v.autopilot
     assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_ACCEPTED
-    run(v, 1.9)
+    run(v, 2.9)
     assert ap.armed
     run(v, 0.2)
     assert not ap.armed and ap.counters["auto_disarms"] == 1
@@ -108,24 +115,32 @@ def test_ardupilot_setpoints_outside_guided_are_ignored_and_timeout_levels():
     assert ap.setpoint is None, "not in a guided mode"
     assert ap.command_mode(v.t, "GUIDED_NOGPS", 1) == M.MAV_RESULT_ACCEPTED
     assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_ACCEPTED
-    run(v, 1.0, sp(0.05, 0.6))
+    run(v, 1.0, sp(0.05, 0.44))  # the SITL quad hovers at 0.367: 0.44 is 1.2 g
     assert v.airframe.z > 0.1 and v.airframe.th > 0.03
     run(v, 3.0)
     assert ap.mode.key == "GUIDED_NOGPS" and ap.armed
     assert abs(v.airframe.zd) < 0.1 and abs(v.airframe.th) < 0.01
     assert any("setpoint timeout" in t for _, t in ap.events)
-    run(v, 0.3, sp(0.0, 0.6))  # the next setpoint resumes control
+    run(v, 0.3, sp(0.0, 0.44))  # the next setpoint resumes control
     assert v.airframe.zd > 0.2
 
 
-def test_ardupilot_invalid_setpoint_levels_at_once():
-    v = in_air("ardupilot", params=(("GUID_OPTIONS", 8),))
+def test_ardupilot_invalid_setpoint_keeps_the_previous_one_until_the_timeout():
+    """GCS_MAVLink_Copter.cpp handle_message_set_attitude_target answers an ill-defined setpoint with
+    copter.mode_guided.init(true), which only switches ModeGuided's submode (mode_guided.cpp velaccel_control_start);
+    GUIDED_NOGPS's run() (mode_guided_nogps.cpp) keeps flying guided_angle_state: the previous setpoint, not
+    refreshed, until GUID_TIMEOUT after it. (This vehicle used to level at once.)"""
+    v = in_air("ardupilot", params=(("GUID_OPTIONS", 8), ("GUID_TIMEOUT", 1.0)))
     ap = v.autopilot
-    run(v, 1.0, sp(0.1, 0.55))
-    assert v.airframe.th > 0.05
-    ap.on_setpoint_rejected(v.t, "quaternion")
+    run(v, 1.0, sp(0.1, 0.37))
+    assert v.airframe.th == pytest.approx(0.1, abs=0.01)
+    for _ in range(10):
+        ap.on_setpoint_rejected(v.t, "quaternion")
+        run(v, 0.05)
+    assert v.airframe.th == pytest.approx(0.1, abs=0.01), "still the previous setpoint"
     run(v, 1.0)
-    assert abs(v.airframe.th) < 0.01
+    assert abs(v.airframe.th) < 0.01, "levelled after GUID_TIMEOUT"
+    assert any("setpoint timeout" in t for _, t in ap.events)
 
 
 def test_ardupilot_disarm_delay_on_the_ground():

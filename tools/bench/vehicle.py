@@ -87,7 +87,7 @@ def _bench_physics(steps: int, batch: int, autopilot: str) -> dict:
     cfg = VehicleConfig(autopilot=autopilot, sim=SimConfig(initial_state=(0, 0, 1e4, 0, 0, 0), start_in_offboard=True))
     if autopilot == "ardupilot":
         cfg = cfg.with_overrides(params=(("GUID_OPTIONS", 8),))
-    pp = cfg.airframe.plant_params()
+    pp = cfg.true_airframe.plant_params()
     hover = 0.5 * pp.m * pp.g
     clock = time.perf_counter_ns
     n_batches = max(1, steps // batch)
@@ -103,7 +103,7 @@ def _bench_physics(steps: int, batch: int, autopilot: str) -> dict:
             out.append((clock() - t0) / batch / 1000.0)
         return out
 
-    af = Airframe(pp, cfg.airframe.hover_thrust, (0, 0, 1e4, 0, 0, 0), (hover, hover))
+    af = Airframe(pp, cfg.true_airframe.hover_thrust, (0, 0, 1e4, 0, 0, 0), (hover, hover))
     plant = Plant(pp, (0, 0, 1e4, 0, 0, 0), motor_forces=(hover, hover))
     sim = VehicleSim(cfg)
     sp = decode_attitude_target(0, 7, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.505)
@@ -141,6 +141,7 @@ def _bench_physics(steps: int, batch: int, autopilot: str) -> dict:
 def _bench_telemetry(messages: int, autopilot: str) -> dict:
     from interfaces.mavlink import mavlink
     from sim_bridge.config import VehicleConfig
+    from sim_bridge.streams import boot_rates_hz
     from sim_bridge.vehicle_main import STREAM_IDS, SimVehicle
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -171,7 +172,8 @@ def _bench_telemetry(messages: int, autopilot: str) -> dict:
                 _drain(sink)
             per[name] = _stats(samples)
         # default-rate mix: what one simulated second of default telemetry costs
-        rates = {name: getattr(cfg.telemetry, key) for key, (_mid, name) in STREAM_IDS.items()}
+        boot = boot_rates_hz(cfg, v.params, lockstep=False)
+        rates = {name: boot[key] for key, (_mid, name) in STREAM_IDS.items()}
         mix_us = sum(rates[name] * per[name]["median_us"] for name in per)
         # same-run baseline: bare pymavlink encode + pack + sendto
         mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
