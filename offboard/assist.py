@@ -160,8 +160,8 @@ class AlongLineDisturbance:
     plus a linear drag, ``d(v) = d0 - k v``, estimated with a velocity observer::
 
         v_hat' = xdd_model + d0 - k v + 2 w (v - v_hat)
-        d0'    = w^2 (v - v_hat)
-        k'     = -w^2 v (v - v_hat) / v_ref^2          (only while |v| > 0.1 m/s; 0 <= k <= K_MAX)
+        d0'    = w^2 (v - v_hat)                         (only while |v| < V_SPLIT = 0.1 m/s)
+        k'     = -w^2 v (v - v_hat) / v_ref^2          (only while |v| >= V_SPLIT; 0 <= k <= K_MAX)
 
     with ``v`` the estimator's ``xdot`` and ``xdd_model = -(g + zdd) tan(theta)`` (``zdd`` from the vertical
     velocity, smoothed at the same bandwidth). ``d0`` takes what is steady (an attitude-estimate bias: PX4 SIH's
@@ -179,8 +179,12 @@ class AlongLineDisturbance:
 
     K_MAX = 1.5
     """Largest drag coefficient learned [1/s]."""
-    V_REF = 0.5
+    V_REF = 0.25
     """Speed that scales the drag gain [m/s] (typical cruise of the paper's mission)."""
+    V_SPLIT = 0.1
+    """Below this speed [m/s] the constant ``d0`` learns, above it the drag ``k``."""
+    LEAD_S = 0.2
+    """How far ahead the drag is compensated [s]: the attitude loop's and the velocity filter's delay."""
 
     def __init__(self, bandwidth_rad_s: float, g: float, max_m_s2: float,
                  learn_max_accel_m_s2: float = 1.0) -> None:
@@ -194,11 +198,15 @@ class AlongLineDisturbance:
         self._zdot: float | None = None
         self._zdd = 0.0
         self._xdot = 0.0
+        self._accel = 0.0
 
     @property
     def d(self) -> float:
-        """The disturbance at the newest speed [m/s^2]."""
-        return self.d0 - self.k * self._xdot
+        """The disturbance at the speed the vehicle will have when a pitch sent now takes effect [m/s^2]: the newest
+        speed plus ``LEAD_S`` of the newest acceleration (the compensation reaches the plant through the
+        autopilot's attitude loop; compensating a decelerating vehicle's drag at its old, higher speed pushes it past
+        the set-point)."""
+        return self.d0 - self.k * (self._xdot + self.LEAD_S * self._accel)
 
     @property
     def pitch_offset(self) -> float:
@@ -208,6 +216,7 @@ class AlongLineDisturbance:
         if not (dt > 0 and math.isfinite(xdot) and math.isfinite(zdot) and math.isfinite(theta)):
             return self.d
         self._xdot = xdot if airborne else 0.0
+        self._accel = 0.0
         if self._zdot is not None:
             alpha = dt * self.w / (1.0 + dt * self.w)
             self._zdd += alpha * ((zdot - self._zdot) / dt - self._zdd)
@@ -220,11 +229,15 @@ class AlongLineDisturbance:
         if self._v is None:
             self._v = xdot
             return self.d
+        self._accel = a_model + self.d0 - self.k * xdot
         err = xdot - self._v
         w2 = self.w * self.w
         self._v += (a_model + self.d0 - self.k * xdot + 2.0 * self.w * err) * dt
-        self.d0 = max(-self.max, min(self.max, self.d0 + w2 * err * dt))
-        if abs(xdot) > 0.1:
+        # One parameter per regime: near rest only the constant is observable, in motion the drag (with both
+        # adapting at once a one-way flight cannot tell them apart, and a wrong constant carries past the set-point).
+        if abs(xdot) < self.V_SPLIT:
+            self.d0 = max(-self.max, min(self.max, self.d0 + w2 * err * dt))
+        else:
             self.k = max(0.0, min(self.K_MAX, self.k - w2 * xdot * err * dt / (self.V_REF * self.V_REF)))
         return self.d
 

@@ -180,13 +180,11 @@ class CommandPipeline:
         return PipelineOutput(cmd, sp, thr.clamped, pitch.theta_ref, error)
 
     def _rates_setpoint(self, est: PlanarEstimate, att, pitch_rate: float, thrust: float) -> AttitudeSetpoint:
-        """Body rates + thrust for a torque law: the integrated pitch rate plus a P correction towards the integrated
-        pitch, and P loops holding roll and yaw at their setpoints (the autopilot's attitude loop is bypassed in rate
-        mode, so we close these here, as ArduCopter's ``input_quaternion`` does with an attitude and a rate
-        feed-forward). Without the pitch correction a rate the autopilot tracks with a small steady error integrates
-        into a pitch the law did not ask for (PX4 SIH: NS overshot every set-point by ~0.5 m)."""
+        """Body rates + thrust for a torque law: the integrated pitch rate, and P loops holding roll and yaw at
+        their setpoints (the autopilot's attitude loop is bypassed in rate mode, so we close these two here). No P
+        loop on pitch: the law closes its own loop on the measured pitch, and a second one on the integrated pitch
+        doubled NLB's action (pitch to 35 deg and a crash on the simulated PX4 with SIH's motors)."""
         k = self.cfg.attitude.attitude_gain_per_s
-        pitch_rate += k * (att.pitch - est.state.theta)
         roll_rate = k * (att.roll - est.roll)
         yaw_rate = k * math.remainder(att.yaw - est.yaw, 2 * math.pi)
         rates = body_rates_from_euler_rates(est.roll, est.state.theta, roll_rate, pitch_rate, yaw_rate)

@@ -45,6 +45,7 @@ def tick_record(tick, state: str, est, ref: Reference | None, cmd: Command | Non
             "pose_t_capture_ns": None if pose is None else pose.t_capture_ns,
             "attitude_time_boot_ms": None if att is None else att.time_boot_ms,
             "attitude": None if att is None else [att.roll, att.pitch, att.yaw],
+            "attitude_rates": None if att is None else [att.rollspeed, att.pitchspeed, att.yawspeed],
             "armed": snap.armed,
             "mode": snap.mode,
             "in_offboard": snap.in_offboard,

@@ -23,8 +23,12 @@ order is exactly the order in which the loop fed its estimator. Per logged tick:
 4. in the logged TAKEOFF / MISSION / LAND ticks that commanded something, run the law on the *logged* reference and
    mission time (``t_phase``) and turn its command into a setpoint exactly as ``offboard.loop`` does (torque ->
    attitude conversion with the logged ``dt``, lateral/yaw composition, roll-compensated thrust, thrust map with the
-   hover thrust of the log's ``prepared`` event, rate or attitude setpoint). The torque -> attitude integrator is
-   seeded from the estimate on entering TAKEOFF, as the loop seeds it.
+   hover thrust of the log's ``prepared`` event, rate or attitude setpoint, the autopilot flavour and angle boost of
+   that event). The torque -> attitude integrator is seeded from the estimate on entering TAKEOFF (and MISSION, when
+   the take-off controller flew the take-off), as the loop seeds it; ticks the loop's take-off controller flew
+   (``assist`` in the tick) run it again, and the hover-thrust estimate, the disturbance observer and the attitude
+   alignment (``offboard.assist``) evolve tick by tick as in flight, from the ground altitude of the ``ground`` event.
+   A log flown before ``[assist]`` existed (its config has no such section) replays without it.
 
 The output holds the replayed ticks (same keys as the loop's; ``estimate``, ``command``, ``setpoint`` and
 ``thrust_clamped`` recomputed, ``inputs`` and ``timing`` as logged, plus ``logged: {command, setpoint}`` for
@@ -200,18 +204,19 @@ class OfflineController:
     """The loop's own ``offboard.command_pipeline.CommandPipeline``, counting law errors and non-finite commands
     the way the loop's statistics do."""
 
-    def __init__(self, cfg: OffboardConfig, hover_thrust: float) -> None:
-        self.pipeline = CommandPipeline(cfg, hover_thrust)
+    def __init__(self, cfg: OffboardConfig, hover_thrust: float, *, flavour: str = "px4",
+                 angle_boost: bool = False) -> None:
+        self.pipeline = CommandPipeline(cfg, hover_thrust, flavour=flavour, angle_boost=angle_boost)
         self.law_errors = 0
         self.nonfinite_commands = 0
 
     def engage(self, est: PlanarEstimate) -> None:
         self.pipeline.engage(est)
 
-    def step(self, t_phase: float, dt: float, est: PlanarEstimate, ref: Reference
+    def step(self, t_phase: float, dt: float, est: PlanarEstimate, ref: Reference, *, assist: bool = False
              ) -> tuple[Command, AttitudeSetpoint, bool]:
-        """(command, setpoint, thrust clamped) of one tick."""
-        out = self.pipeline.step(t_phase, dt, est, ref)
+        """(command, setpoint, thrust clamped) of one tick (``assist``: the take-off controller's tick)."""
+        out = self.pipeline.step(t_phase, dt, est, ref, assist=assist)
         self.law_errors += out.law_error is not None
         self.nonfinite_commands += not out.finite
         return out.command, out.setpoint, out.thrust_clamped
@@ -272,6 +277,11 @@ def config_from_log(config: Mapping | None, log_path: Path) -> OffboardConfig:
     if config is None:
         raise ValueError(f"{log_path}: flight log has no /pvtol/config message")
     data = {k: v for k, v in config.items() if k not in _EXTRA_CONFIG_KEYS}
+    # Flown before these existed: replay as it flew (no augmentation, an unfiltered pitch rate).
+    data.setdefault("assist", {"enabled": False})
+    est = data.setdefault("estimator", {})
+    if isinstance(est, Mapping):
+        data["estimator"] = {"thetadot_cutoff_hz": 0.0, **est}
     try:
         return config_from_dict(_drop_none(data))
     except ValueError as exc:
@@ -471,6 +481,8 @@ def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: Offboar
             result.poses_used += 1
             out.pose(logged_cfg.body, sample, t_rx)
     hover = logged_cfg.thrust.hover_thrust
+    prepared: dict = {}
+    ground_z = 0.0
     ctl: OfflineController | None = None
     estimator = PlanarEstimator(cfg.estimator, cfg.psi_line)
     lockstep = logged_cfg.lockstep
@@ -487,6 +499,11 @@ def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: Offboar
         if topic == EVENT_TOPIC:
             if msg.get("type") == "prepared" and msg.get("hover_thrust"):
                 hover = float(msg["hover_thrust"])
+                prepared = msg
+            elif msg.get("type") == "ground" and msg.get("z") is not None:
+                ground_z = float(msg["z"])
+                if ctl is not None:
+                    ctl.pipeline.ground_z = ground_z
             out.event(msg, log_time)
             continue
         if topic != TICK_TOPIC:
@@ -497,7 +514,13 @@ def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: Offboar
         logged_est = msg.get("estimate")
         att_ms = inputs.get("attitude_time_boot_ms")
         att = inputs.get("attitude")
-        if att is not None and att_ms is not None and att_ms != last_att_ms and None not in att:
+        rates = inputs.get("attitude_rates")
+        if att is not None and att_ms is not None and att_ms != last_att_ms and None not in att and rates:
+            last_att_ms = att_ms  # the raw body rates are logged: feed them as the loop did
+            roll, pitch, yaw = (float(v) for v in att)
+            with contextlib.suppress(ValueError):
+                estimator.update_attitude(float(msg["t"]), roll, pitch, yaw, *(float(v) for v in rates))
+        elif att is not None and att_ms is not None and att_ms != last_att_ms and None not in att:
             last_att_ms = att_ms
             roll, pitch, yaw = (float(v) for v in att)
             if logged_est is not None and logged_est.get("thetadot") is not None:
@@ -518,7 +541,7 @@ def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: Offboar
         else:
             now = None
         est = estimator.estimate(now) if estimator.ready else None
-        entering_takeoff = st == FlightState.TAKEOFF.value and prev_state != st  # where the loop seeds it
+        entering = st if prev_state != st else None  # where the loop seeds the integrator
         prev_state = st
         if st not in _LAW_STATES or est is None:
             continue
@@ -526,15 +549,18 @@ def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: Offboar
             if hover is None:
                 raise ValueError(f"{path}: no hover thrust in the log (no 'prepared' event before the law ran, "
                                  "thrust.hover_thrust unset)")
-            ctl = OfflineController(cfg, hover)
-        if entering_takeoff:
+            ctl = OfflineController(cfg, hover, flavour=prepared.get("flavour", "px4"),
+                                    angle_boost=bool(prepared.get("angle_boost", False)))
+            ctl.pipeline.ground_z = ground_z
+        if entering == FlightState.TAKEOFF.value or (entering == FlightState.MISSION.value
+                                                       and logged_cfg.assist.assists_takeoff):
             ctl.engage(est)
         ref_d = msg.get("reference")
         if ref_d is None or msg.get("command") is None:
             continue
         ref = Reference(**{k: float(v) for k, v in ref_d.items()})
         dt = float((msg.get("timing") or {}).get("dt") or cfg.period_s)
-        cmd, sp, clamped = ctl.step(float(msg["t_phase"]), dt, est, ref)
+        cmd, sp, clamped = ctl.step(float(msg["t_phase"]), dt, est, ref, assist=bool(msg.get("assist", False)))
         result.thrust_clamps += int(clamped)
         rec = _tick_record(msg, est, ref_d, cmd, sp, clamped, (time.perf_counter() - wall0) * 1e6)
         rec["logged"] = {"command": msg.get("command"), "setpoint": msg.get("setpoint")}
@@ -568,7 +594,8 @@ def _tick_record(logged: Mapping, est: PlanarEstimate, ref_d: Mapping, cmd: Comm
                  clamped: bool, compute_us: float) -> dict:
     return {
         "t": logged["t"], "index": logged.get("index"), "state": logged["state"], "t_phase": logged["t_phase"],
-        "mission": logged["state"] == FlightState.MISSION.value, "estimate": est.as_dict(), "reference": dict(ref_d),
+        "mission": logged["state"] == FlightState.MISSION.value, "assist": bool(logged.get("assist", False)),
+        "estimate": est.as_dict(), "reference": dict(ref_d),
         "command": _cmd_dict(cmd), "setpoint": sp.as_dict(), "thrust_clamped": clamped,
         "inputs": logged.get("inputs"), "timing": logged.get("timing"), "offline_compute_us": compute_us,
     }
@@ -630,8 +657,10 @@ def _replay_mocap(path: Path, messages: list, truncated: bool, controller: str, 
     mission_obj = load_mission("paper" if mission is None else mission) if mission is None or isinstance(
         mission, str | Path) else mission
     base = OffboardConfig()
+    # The law on recorded poses, open loop: nothing to learn a hover thrust or a disturbance from (offboard.assist).
     cfg = _with_law(replace(base, body=body, rate_hz=float(rate_hz) if rate_hz is not None else base.rate_hz,
-                            estimator=replace(base.estimator, attitude_source="mocap")), controller, params)
+                            estimator=replace(base.estimator, attitude_source="mocap"),
+                            assist=replace(base.assist, enabled=False)), controller, params)
     hover = DEFAULT_HOVER_THRUST if hover_thrust is None else float(hover_thrust)
     cfg = replace(cfg, thrust=replace(cfg.thrust, hover_thrust=hover))
     ctl = OfflineController(cfg, hover)

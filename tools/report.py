@@ -218,7 +218,9 @@ def _outcome(events: Sequence[Mapping], last_state, truncated: bool, offline: Ma
     states = [e for e in events if e.get("type") == "state"]
     final = states[-1].get("to") if states else last_state
     completed = any(e.get("from") == "mission" and "mission complete" in str(e.get("reason", "")) for e in states)
-    if final in ("done", "aborted"):
+    decisive = any(e.get("type") in ("failsafe", "vehicle_lost") for e in events) or any(
+        e.get("to") == "pilot_override" for e in states)
+    if final in ("done", "aborted") or decisive:  # a log cut off in a failsafe landing still says why
         outcome = flight_outcome(
             final_state=final, mission_completed=completed,
             failsafes=[str(e.get("kind")) for e in events if e.get("type") == "failsafe"],

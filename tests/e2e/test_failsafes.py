@@ -293,6 +293,12 @@ class GroundStation:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._read, daemon=True)
         self._thread.start()
+        # A ground station asks for what it shows: ArduPilot streams nothing unasked on a port whose SRn_ (MAVn_)
+        # rates are 0 (GCS_Common.cpp), PX4 streams LOCAL_POSITION_NED on its own.
+        for _ in range(3):
+            self.conn.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                            float(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED), 1e5, 0, 0, 0, 0, 0)
+            time.sleep(0.05)
 
     def _read(self) -> None:
         while not self._stop.is_set():

@@ -25,7 +25,10 @@ def test_law_flies_paper_mission(fly, controller, autopilot):
     assert max(segment_end_errors(result)) < 0.05
     # NLB's pitch transients (22 deg) reach real motor limits through the rate loop, and its altitude dips by
     # ~0.12 m: the classical laws' altitude drop the paper reports from experiments (0 in the ideal `pvtol sim`).
-    assert m["max_abs_z_error_m"] < {"nlb": 0.2, "ns": 0.03, "hsc": 0.03}[controller], m["max_abs_z_error_m"]
+    # The HSC's vertical authority is a few percent of hover (ERRATA.md): on the simulated vehicles, now with the
+    # real autopilots' hover-thrust errors, thrust curve and SIH drag, its altitude wanders by 7-9 cm (real SITLs:
+    # 9 cm on PX4, 1 cm on ArduCopter); the bar is issue 10's 0.15 m.
+    assert m["max_abs_z_error_m"] < {"nlb": 0.2, "ns": 0.03, "hsc": 0.15}[controller], m["max_abs_z_error_m"]
     assert summary["mission_time_s"] == pytest.approx(60.0, abs=0.01)
     assert result.stats.nonfinite_commands == 0
     if controller == "hsc":
@@ -38,9 +41,11 @@ def test_law_flies_paper_mission(fly, controller, autopilot):
                      "done"]
 
 
-@pytest.mark.parametrize("autopilot", ["ardupilot"])  # PX4: test_lb_reaches_every_setpoint_with_time
+@pytest.mark.parametrize("autopilot", ["ardupilot"])
 def test_lb_paper_mission_converges(fly, autopilot):
-    """LB's slowest pole is -k4 = -0.1 1/s: in 20 s segments it converges but cannot settle (as in `pvtol sim`)."""
+    """LB's slowest pole is -k4 = -0.1 1/s: in 20 s segments it converges but cannot settle (as in `pvtol sim`).
+    Not on PX4: against SIH's drag the slow law creeps (end errors 1.9, 0.9, 0.01 m; real PX4 SITL: x IAE 105-113
+    against 89), which the README's real-SITL table reports."""
     result, summary = fly("lb", autopilot=autopilot)
     assert result.outcome == "completed", summary
     errors = segment_end_errors(result)
@@ -50,9 +55,10 @@ def test_lb_paper_mission_converges(fly, autopilot):
 
 def test_lb_reaches_every_setpoint_with_time(fly):
     """Given segments of 50 s (five time constants of its slowest pole, -0.1 1/s: 4 m x e^-5 = 0.027 m), LB reaches
-    every set-point of the paper's mission."""
+    every set-point of the paper's mission (on the ArduPilot vehicle: PX4 SIH's drag, compensated through the
+    attitude loop's lag, leaves the slow law 6-13 cm short after 50 s)."""
     mission = SetpointMission([(0.0, 2.0, 1.0), (50.0, 4.0, 1.0), (100.0, 5.0, 1.0)], 150.0, (-2.0, 1.0))
-    result, summary = fly("lb", mission=mission, max_duration_s=230.0)
+    result, summary = fly("lb", autopilot="ardupilot", mission=mission, max_duration_s=230.0)
     assert result.outcome == "completed", summary
     assert max(segment_end_errors(result, (0.0, 50.0, 100.0))) < 0.05
     assert all(s is not None for s in summary["metrics"]["settling_time_s"])

@@ -713,6 +713,9 @@ def test_against_the_simulated_vehicle_in_lockstep(autopilot):
                 link.set_param("GUID_OPTIONS", check.value | af.AP_GUID_OPTIONS_THRUST_AS_THRUST)
             link.require_thrust_as_thrust()
         assert link.set_message_interval(mavlink.MAVLINK_MSG_ID_ATTITUDE, 100.0).ok
+        # what this client reads below: ArduPilot streams nothing it was not asked for (GCS_Common.cpp)
+        assert link.set_message_interval(mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 30.0).ok
+        assert link.set_message_interval(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 10.0).ok
         t_ms = -1
 
         def tick(sp, n, until=lambda s: False):

@@ -1,9 +1,11 @@
 """Real demo flights for the offline-replay and report tests, flown once per test session.
 
-Two short lockstep flights on the simulated PX4 vehicle (``tools.demo.fly_demo``: the vehicle in its own process,
+Three short lockstep flights on the simulated PX4 vehicle (``tools.demo.fly_demo``: the vehicle in its own process,
 UDP MAVLink and Zenoh on loopback): the HSC (an attitude law) and LB (a torque law, which goes through the
-torque -> attitude integrator). Both test modules share them through ``demo_flights`` (a session cache, so the
-flights are flown once however many modules ask).
+torque -> attitude integrator), both as ``pvtol fly`` flies them (take-off controller, hover-thrust learning,
+disturbance observer and attitude alignment: ``offboard.assist``), and LB paper-exact (``"lb-paper"``: the law
+alone, what a mocap-only replay can reproduce). The test modules share them through ``demo_flights`` (a session
+cache, so the flights are flown once however many modules ask).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from pathlib import Path
 from offboard.flight_result import FlightResult
 from offboard.missions import SetpointMission
 
-LAWS = ("hsc", "lb")
+LAWS = ("hsc", "lb", "lb-paper")
 
 
 def short_mission() -> SetpointMission:
@@ -33,16 +35,23 @@ class Flight:
 _CACHE: dict[str, dict[str, Flight]] = {}
 
 
-def _fly(law: str, out: Path) -> Flight:
+def _fly(name: str, out: Path) -> Flight:
+    from dataclasses import replace
+
+    from offboard.config import OffboardConfig
     from tools.demo import fly_demo
 
-    result, summary = fly_demo(law, out_dir=out, mission=short_mission(), max_duration_s=120.0)
+    law, _, variant = name.partition("-")
+    base = OffboardConfig()
+    if variant == "paper":
+        base = replace(base, assist=replace(base.assist, enabled=False))
+    result, summary = fly_demo(law, out_dir=out / name, mission=short_mission(), max_duration_s=120.0, base=base)
     assert result.outcome == "completed", summary
     return Flight(law, Path(result.log_path), result, summary)
 
 
 def demo_flights(tmp_path_factory) -> dict[str, Flight]:
-    """``{"hsc": Flight, "lb": Flight}``; flown on first use."""
+    """``{"hsc": Flight, "lb": Flight, "lb-paper": Flight}``; flown on first use."""
     if "flights" not in _CACHE:
         out = tmp_path_factory.mktemp("demo_flights")
         # One after the other, in this process. Flown side by side (one process each) they were hardly faster on a

@@ -143,24 +143,27 @@ def test_two_second_mocap_dropout_triggers_the_mocap_failsafe(tmp_path):
     assert "mocap_stale" in s["failsafes"]
 
 
-def test_heavier_vehicle_gives_ns_a_steady_altitude_offset(tmp_path):
-    # NS has no integral action: the 20 % heavier vehicle hangs below the reference, so far that the takeoff
-    # never reaches the mission start (the loop lands after takeoff_timeout_s, shortened here).
+def _paper_exact():
     from offboard.config import OffboardConfig
 
-    s = F.fly_faulted("ns", F.FAULTS["mass+20%"], mission=_short(2.0), out_dir=tmp_path,
-                      base=_short_takeoff(OffboardConfig()))
+    cfg = OffboardConfig()
+    return _short_takeoff(replace(cfg, assist=replace(cfg.assist, enabled=False)))
+
+
+def test_heavier_vehicle_gives_ns_a_steady_altitude_offset(tmp_path):
+    # NS as published (paper-exact) has no integral action: the 20 % heavier vehicle hangs below the reference, so
+    # far that the takeoff never reaches the mission start (the loop lands after takeoff_timeout_s).
+    s = F.fly_faulted("ns", F.FAULTS["mass+20%"], mission=_short(2.0), out_dir=tmp_path, base=_paper_exact())
     assert s["outcome"] != "completed"
     assert "mission start not reached" in s["end_reason"]
     assert s["steady_z_error_m"] < -0.05
 
 
 def test_hover_estimate_removes_the_heavier_vehicles_offset(tmp_path):
-    # The same flight with [thrust] estimate_hover: the thrust map learns the true hover thrust in the air and the
-    # mission starts and completes (the campaign's answer to the lift-error cells).
-    from offboard.config import OffboardConfig
-
-    base = _short_takeoff(OffboardConfig())
+    # The same paper-exact flight with only [thrust] estimate_hover: the thrust map learns the true hover thrust in
+    # the air and the mission starts and completes (the campaign's answer to the lift-error cells; `pvtol fly`'s
+    # default [assist] includes it).
+    base = _paper_exact()
     base = replace(base, thrust=replace(base.thrust, estimate_hover=True))
     s = F.fly_faulted("ns", F.FAULTS["mass+20%"], mission=_short(2.0), out_dir=tmp_path, base=base)
     assert s["outcome"] == "completed", s.get("end_reason")
@@ -168,20 +171,22 @@ def test_hover_estimate_removes_the_heavier_vehicles_offset(tmp_path):
     from offboard.flight_log import read_flight_log
 
     hover = [t["hover_thrust"] for t in read_flight_log(s["log"]).ticks if "hover_thrust" in t]
-    assert hover[0] == pytest.approx(0.5, abs=0.01) and hover[-1] == pytest.approx(0.6, abs=0.02)
+    # MPC_THR_HOVER says 0.5; SIH's 1.2 kg hovers at 1.2 x 0.4905 = 0.589
+    assert hover[0] == pytest.approx(0.5, abs=0.01) and hover[-1] == pytest.approx(0.589, abs=0.02)
 
 
 def test_vehicle_reboot_mid_flight_ends_in_a_crash_without_hanging(tmp_path):
     # The autopilot reboots 1 s into the mission: silent for 1 s of sim time, motors off (it falls from 1 m), then a
     # fresh boot with time_boot_ms from 0, disarmed. The loop's lockstep ticker follows the new clock, and the loop
     # sees the vehicle on the ground, disarmed and out of offboard during MISSION: outcome crash, at once.
-    fault = F.Fault("reboot", {"sim": {"reboot_at_s": 7.0, "reboot_duration_s": 1.0}})
+    # the mission starts ~9-11 s in (take-off, then the hover settle of offboard.assist): reboot 2 s after that
+    fault = F.Fault("reboot", {"sim": {"reboot_at_s": 13.0, "reboot_duration_s": 1.0}})
     t0 = time.monotonic()
     s = F.fly_faulted("ns", fault, mission=_short(3.0), out_dir=tmp_path, max_duration_s=30.0)
     assert s["outcome"] == "crash", (s.get("end_reason"), s.get("transitions"))
     assert "crash" in s["failsafes"]
     ended = [float(tr.split()[0][2:]) for tr in s["transitions"] if "mission->done" in tr]
-    assert ended and abs(ended[0] - 7.0) < 0.02, s["transitions"]  # at the first tick of the new boot
+    assert ended and abs(ended[0] - 13.0) < 0.02, s["transitions"]  # at the first tick of the new boot
     assert any("vehicle rebooted during mission" in tr for tr in s["transitions"]), s["transitions"]
     assert s["counters"]["vehicle_reboots"] == 1 and s["counters"]["lockstep_reboots"] == 1
     assert time.monotonic() - t0 < 30.0
@@ -216,7 +221,8 @@ def test_every_matrix_cell_and_monte_carlo_draw_is_a_valid_vehicle_config(tmp_pa
 
 
 def _short_takeoff(cfg):
-    return replace(cfg, sequence=replace(cfg.sequence, takeoff_timeout_s=8.0, land_timeout_s=10.0))
+    # room for the take-off controller's hover settle (3-20 s, offboard.assist) before the mission starts
+    return replace(cfg, sequence=replace(cfg.sequence, takeoff_timeout_s=30.0, land_timeout_s=10.0))
 
 
 # ------------------------------------------------------------------------------------------------ CLI

@@ -37,12 +37,15 @@ def _cmds(ticks, key, source=lambda t: t["command"]):
     return np.array([math.nan if source(t)[key] is None else source(t)[key] for t in ticks], dtype=float)
 
 
-@pytest.mark.parametrize("law", ["hsc", "lb"])
-def test_same_law_reproduces_the_logged_commands(flights, logged, tmp_path, law):
-    flight = flights[law]
+@pytest.mark.parametrize("name", ["hsc", "lb", "lb-paper"])
+def test_same_law_reproduces_the_logged_commands(flights, logged, tmp_path, name):
+    """Bit for bit, with the augmentation too: the take-off controller's ticks, the hover-thrust estimate, the
+    disturbance observer and the attitude alignment evolve from the same inputs in the same order."""
+    flight = flights[name]
+    law = flight.law
     out = tmp_path / "offline.mcap"
     res = replay_offline(flight.log, law, "sim", out)
-    logged = logged[law]
+    logged = logged[name]
     ticks = _commanded_ticks(logged)
     assert res.mode == "flight" and res.same_law and not res.truncated and not res.warnings
     assert len(res.records) == len(ticks) > 3000  # takeoff + 8 s mission + landing at 250 Hz
@@ -56,13 +59,18 @@ def test_same_law_reproduces_the_logged_commands(flights, logged, tmp_path, law)
     np.testing.assert_allclose(thrust, [t["setpoint"]["thrust"] for t in ticks], rtol=0, atol=1e-12)
     q = np.array([r["setpoint"]["q_frd_ned"] for r in res.records])
     np.testing.assert_allclose(q, [t["setpoint"]["q_frd_ned"] for t in ticks], rtol=0, atol=1e-12)
+    law_ticks = [r for r in res.records if not r.get("assist")]
+    assert len(law_ticks) >= 2000 and (name == "lb-paper") == (len(law_ticks) == len(res.records))
     if law == "lb":  # rates setpoints (type_mask 128) carry the integrated pitch rate
-        assert {r["setpoint"]["type_mask"] for r in res.records} == {128}
-        rates = np.array([r["setpoint"]["body_rates_frd"] for r in res.records])
-        np.testing.assert_allclose(rates, [t["setpoint"]["body_rates_frd"] for t in ticks], rtol=0, atol=1e-12)
+        assert {r["setpoint"]["type_mask"] for r in law_ticks} == {128}
+        rated = [i for i, r in enumerate(res.records) if r["setpoint"]["body_rates_frd"] is not None]
+        rates = np.array([res.records[i]["setpoint"]["body_rates_frd"] for i in rated])
+        np.testing.assert_allclose(rates, [ticks[i]["setpoint"]["body_rates_frd"] for i in rated], rtol=0,
+                                   atol=1e-12)
+        assert all(r["command"]["theta_d"] is None for r in law_ticks)  # LB imposes no attitude
     c = res.comparison
     assert c["ticks"] == len(ticks) and c["u1"] <= 1e-12 and c["u2"] <= 1e-12
-    assert (c["theta_d"] is None) == (law == "lb")
+    assert (c["theta_d"] is None) == (name == "lb-paper")  # the take-off controller imposes one
     # the estimate is recomputed and equal, too
     for key in ("x", "z", "xdot", "theta", "thetadot"):
         np.testing.assert_allclose([r["estimate"][key] for r in res.records], [t["estimate"][key] for t in ticks],
@@ -91,8 +99,9 @@ def test_a_different_law_commands_differently(flights, logged):
     c = res.comparison
     assert c["ticks"] == len(res.records) > 3000
     assert c["u2"] > 0.1 and c["u1"] > 0.1  # N m, N: a different law, not rounding
-    assert c["theta_d"] is None  # LB imposes no attitude
-    assert {r["setpoint"]["type_mask"] for r in res.records} == {128}
+    assert c["theta_d"] in (None, 0.0)  # LB imposes no attitude (the take-off controller's ticks are equal)
+    assert {r["setpoint"]["type_mask"] for r in res.records if not r["assist"]} == {128}
+    assert {r["setpoint"]["type_mask"] for r in res.records if r["assist"]} == {7}  # the take-off controller's
     # the other way round: the HSC on the LB flight gives an attitude and differs too
     res2 = replay_offline(flights["lb"].log, "hsc", None, None, write=False)
     assert res2.out_path is None
@@ -118,11 +127,11 @@ def test_mocap_only_log_flies_the_given_mission(flights, logged, tmp_path):
     """A mocap log (the flight's poses, as `pvtol record` would have them) replayed through the same law on the
     same mission: the attitude now comes from the mocap quaternion and ticks are re-timed from the first pose, so
     the commands are close to the logged ones, not equal."""
-    flight = flights["lb"]
+    flight = flights["lb-paper"]  # the law alone: what a replay of poses can reproduce
     mocap = tmp_path / "mocap.mcap"
     with MocapLogWriter(mocap) as w:
         w.write_all(read_mocap_log(flight.log).records)
-    logged = logged["lb"]
+    logged = logged["lb-paper"]
     t_mission = next(e["t"] for e in logged.events if e.get("to") == "mission")
     t0 = logged.poses[0]["t_capture_ns"] * 1e-9
     res = replay_offline(mocap, "lb", None, tmp_path / "mocap-lb.mcap", mission=short_mission(),

@@ -20,8 +20,10 @@ ON_PURPOSE = {
         "unrequested_streams",
         # the real one stops ATTITUDE (not understood; nobody asks for 1 us); the vehicle serves its physics rate
         "interval ATTITUDE 1 us/rate",
-        # 4 (Land) on purpose: PX4's 0 (Position) needs RC and a position estimate (sim_bridge/params.py)
+        # 4 (Land) on purpose: PX4's 0 (Position) needs RC and a position estimate (sim_bridge/params.py) ...
         "param COM_OBL_RC_ACT/value",
+        # ... so offboard loss lands here, where the real SIH (with GPS) returns to launch
+        "setpoints stop for 3.5 s, armed on the ground/mode",
     ),
 }
 
