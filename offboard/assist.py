@@ -82,7 +82,7 @@ class AssistConfig:
     settle_hover_tolerance: float = 0.005
     settle_max_s: float = 20.0
     disturbance_observer: bool = True
-    disturbance_bandwidth_rad_s: float = 0.7
+    disturbance_bandwidth_rad_s: float = 1.2
     disturbance_max_m_s2: float = 1.0
     attitude_alignment: bool = True
     attitude_alignment_tau_s: float = 0.2

@@ -7,9 +7,9 @@ written out with scalar locals instead of generic tuples and closures: the vehic
 second, so this is its hot path (``tests/vehicle/test_vehicle_airframe.py`` checks it against ``Plant`` and
 ``pvtol bench vehicle`` measures both).
 
-With the plant's ``drag_kdv`` / ``drag_kdw`` (PX4 SIH's linear drag) the same integrators run with the drag terms
-(``_rk4_const_drag``, ``_rk4_lag_drag``: ``plant.derivatives`` with drag, operation for operation); with both 0 the
-drag-free code runs, so the paper's plant stays bit for bit what it was.
+With the plant's ``drag_kdv`` / ``drag_kdw`` (PX4 SIH's linear drag) the integrators carry the drag terms
+(``plant.derivatives`` with drag, operation for operation); with both 0 they subtract exact zeros, so the paper's
+plant stays bit for bit what it was.
 
 On top of the plant (which has no ground), ground contact at altitude ``z = 0``:
 
@@ -59,7 +59,6 @@ class Airframe:
         "_weak",
         "_e1",
         "_e2",
-        "_drag",
         "_kv",
         "_kw",
         "x",
@@ -110,7 +109,6 @@ class Airframe:
         self._weak = params.weak_motor
         self._e1, self._e2 = (float(v) for v in params.motor_efficiency)
         self._ideal = params.f_max is None and params.motor_tau_s == 0.0 and not self._weak
-        self._drag = params.drag
         self._kv = params.drag_kdv
         self._kw = params.drag_kdw
         self.x, self.xd, self.z, self.zd, self.th, self.thd = y
@@ -147,11 +145,9 @@ class Airframe:
         u1, u2 = self.thrust_torque()
         s, c = math.sin(self.th), math.cos(self.th)
         e = self._eps * u2
-        if self._drag:
-            kv = self._kv
-            return ((-u1 * s + e * c - kv * self.xd) / self._m, (u1 * c + e * s - kv * self.zd) / self._m - self._g,
-                    (u2 - self._kw * self.thd) / self._J)
-        return (-u1 * s + e * c) / self._m, (u1 * c + e * s) / self._m - self._g, u2 / self._J
+        kv = self._kv
+        return ((-u1 * s + e * c - kv * self.xd) / self._m, (u1 * c + e * s - kv * self.zd) / self._m - self._g,
+                (u2 - self._kw * self.thd) / self._J)
 
     def _rest(self) -> None:
         self.z = 0.0
@@ -171,10 +167,7 @@ class Airframe:
             self.clipped = False
             if self.on_ground and u1_cmd - m * self._g <= 0.0:
                 return
-            if self._drag:
-                self._rk4_const_drag(u1_cmd, u2_cmd, dt)
-            else:
-                self._rk4_const(u1_cmd, u2_cmd, dt)
+            self._rk4_const(u1_cmd, u2_cmd, dt)
         else:
             half_diff = 0.5 * u2_cmd / l
             half_sum = 0.5 * u1_cmd
@@ -198,10 +191,7 @@ class Airframe:
                 self.f1, self.f2 = c1, c2
                 if self.on_ground and c1 + c2 - m * self._g <= 0.0:
                     return
-                if self._drag:
-                    self._rk4_const_drag(c1 + c2, l * (c1 - c2), dt)
-                else:
-                    self._rk4_const(c1 + c2, l * (c1 - c2), dt)
+                self._rk4_const(c1 + c2, l * (c1 - c2), dt)
             else:
                 n_sub = max(1, math.ceil(dt / (0.5 * tau) - 1e-9))
                 h = dt / n_sub
@@ -209,10 +199,7 @@ class Airframe:
                     if self.on_ground and self.f1 + self.f2 - m * self._g <= 0.0:
                         self._lag_only(c1, c2, h)
                     else:
-                        if self._drag:
-                            self._rk4_lag_drag(c1, c2, h)
-                        else:
-                            self._rk4_lag(c1, c2, h)
+                        self._rk4_lag(c1, c2, h)
                         if self.z < 0.0:
                             self._touchdown()
                 return
@@ -232,134 +219,7 @@ class Airframe:
 
     def _rk4_const(self, u1: float, u2: float, dt: float) -> None:
         # Plant.step's rk4_step(derivatives) with constant (u1, u2), unrolled; same operation order, same floats.
-        m = self._m
-        g = self._g
-        e = self._eps * u2
-        a_th = u2 / self._J
-        sin = math.sin
-        cos = math.cos
-        h2 = 0.5 * dt
-        x, xd, z, zd, th, thd = self.x, self.xd, self.z, self.zd, self.th, self.thd
-        s = sin(th)
-        c = cos(th)
-        k1x, k1xd, k1z, k1zd, k1th, k1thd = xd, (-u1 * s + e * c) / m, zd, (u1 * c + e * s) / m - g, thd, a_th
-        xd2 = xd + h2 * k1xd
-        zd2 = zd + h2 * k1zd
-        th2 = th + h2 * k1th
-        thd2 = thd + h2 * k1thd
-        s = sin(th2)
-        c = cos(th2)
-        k2x, k2xd, k2z, k2zd, k2th, k2thd = xd2, (-u1 * s + e * c) / m, zd2, (u1 * c + e * s) / m - g, thd2, a_th
-        xd3 = xd + h2 * k2xd
-        zd3 = zd + h2 * k2zd
-        th3 = th + h2 * k2th
-        thd3 = thd + h2 * k2thd
-        s = sin(th3)
-        c = cos(th3)
-        k3x, k3xd, k3z, k3zd, k3th, k3thd = xd3, (-u1 * s + e * c) / m, zd3, (u1 * c + e * s) / m - g, thd3, a_th
-        xd4 = xd + dt * k3xd
-        zd4 = zd + dt * k3zd
-        th4 = th + dt * k3th
-        thd4 = thd + dt * k3thd
-        s = sin(th4)
-        c = cos(th4)
-        k4x, k4xd, k4z, k4zd, k4th, k4thd = xd4, (-u1 * s + e * c) / m, zd4, (u1 * c + e * s) / m - g, thd4, a_th
-        h6 = dt / 6.0
-        self.x = x + h6 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
-        self.xd = xd + h6 * (k1xd + 2.0 * k2xd + 2.0 * k3xd + k4xd)
-        self.z = z + h6 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
-        self.zd = zd + h6 * (k1zd + 2.0 * k2zd + 2.0 * k3zd + k4zd)
-        self.th = th + h6 * (k1th + 2.0 * k2th + 2.0 * k3th + k4th)
-        self.thd = thd + h6 * (k1thd + 2.0 * k2thd + 2.0 * k3thd + k4thd)
-
-    def _rk4_lag(self, f1c: float, f2c: float, h: float) -> None:
-        # Plant.step's 8-state RK4 (body + two first-order motors), unrolled; same operation order, same floats.
-        m = self._m
-        g = self._g
-        J = self._J
-        l = self._l
-        eps = self._eps
-        tau = self._tau
-        sin = math.sin
-        cos = math.cos
-        h2 = 0.5 * h
-        x, xd, z, zd, th, thd, f1, f2 = self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2
-
-        # stage 1 at y
-        u1 = f1 + f2
-        u2 = l * (f1 - f2)
-        e = eps * u2
-        s = sin(th)
-        c = cos(th)
-        k1xd = (-u1 * s + e * c) / m
-        k1zd = (u1 * c + e * s) / m - g
-        k1thd = u2 / J
-        k1f1 = (f1c - f1) / tau
-        k1f2 = (f2c - f2) / tau
-        # stage 2 at y + h/2 k1
-        xd2 = xd + h2 * k1xd
-        zd2 = zd + h2 * k1zd
-        th2 = th + h2 * thd
-        thd2 = thd + h2 * k1thd
-        f1_2 = f1 + h2 * k1f1
-        f2_2 = f2 + h2 * k1f2
-        u1 = f1_2 + f2_2
-        u2 = l * (f1_2 - f2_2)
-        e = eps * u2
-        s = sin(th2)
-        c = cos(th2)
-        k2xd = (-u1 * s + e * c) / m
-        k2zd = (u1 * c + e * s) / m - g
-        k2thd = u2 / J
-        k2f1 = (f1c - f1_2) / tau
-        k2f2 = (f2c - f2_2) / tau
-        # stage 3 at y + h/2 k2
-        xd3 = xd + h2 * k2xd
-        zd3 = zd + h2 * k2zd
-        th3 = th + h2 * thd2
-        thd3 = thd + h2 * k2thd
-        f1_3 = f1 + h2 * k2f1
-        f2_3 = f2 + h2 * k2f2
-        u1 = f1_3 + f2_3
-        u2 = l * (f1_3 - f2_3)
-        e = eps * u2
-        s = sin(th3)
-        c = cos(th3)
-        k3xd = (-u1 * s + e * c) / m
-        k3zd = (u1 * c + e * s) / m - g
-        k3thd = u2 / J
-        k3f1 = (f1c - f1_3) / tau
-        k3f2 = (f2c - f2_3) / tau
-        # stage 4 at y + h k3
-        xd4 = xd + h * k3xd
-        zd4 = zd + h * k3zd
-        th4 = th + h * thd3
-        thd4 = thd + h * k3thd
-        f1_4 = f1 + h * k3f1
-        f2_4 = f2 + h * k3f2
-        u1 = f1_4 + f2_4
-        u2 = l * (f1_4 - f2_4)
-        e = eps * u2
-        s = sin(th4)
-        c = cos(th4)
-        k4xd = (-u1 * s + e * c) / m
-        k4zd = (u1 * c + e * s) / m - g
-        k4thd = u2 / J
-        k4f1 = (f1c - f1_4) / tau
-        k4f2 = (f2c - f2_4) / tau
-        h6 = h / 6.0
-        self.x = x + h6 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4)
-        self.xd = xd + h6 * (k1xd + 2.0 * k2xd + 2.0 * k3xd + k4xd)
-        self.z = z + h6 * (zd + 2.0 * zd2 + 2.0 * zd3 + zd4)
-        self.zd = zd + h6 * (k1zd + 2.0 * k2zd + 2.0 * k3zd + k4zd)
-        self.th = th + h6 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
-        self.thd = thd + h6 * (k1thd + 2.0 * k2thd + 2.0 * k3thd + k4thd)
-        self.f1 = f1 + h6 * (k1f1 + 2.0 * k2f1 + 2.0 * k3f1 + k4f1)
-        self.f2 = f2 + h6 * (k1f2 + 2.0 * k2f2 + 2.0 * k3f2 + k4f2)
-        self.on_ground = False
-
-    def _rk4_const_drag(self, u1: float, u2: float, dt: float) -> None:
-        # _rk4_const with SIH's linear drag (plant.derivatives with drag_kdv / drag_kdw), same operation order.
+        # With drag_kdv = drag_kdw = 0 the drag terms subtract exact zeros: the paper's plant, bit for bit.
         m = self._m
         g = self._g
         J = self._J
@@ -410,8 +270,8 @@ class Airframe:
         self.th = th + h6 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
         self.thd = thd + h6 * (k1thd + 2.0 * k2thd + 2.0 * k3thd + k4thd)
 
-    def _rk4_lag_drag(self, f1c: float, f2c: float, h: float) -> None:
-        # _rk4_lag with SIH's linear drag, same operation order as Plant.step's 8-state RK4 with drag.
+    def _rk4_lag(self, f1c: float, f2c: float, h: float) -> None:
+        # Plant.step's 8-state RK4 (motor lag), unrolled, same operation order; drag terms as in _rk4_const.
         m = self._m
         g = self._g
         J = self._J
