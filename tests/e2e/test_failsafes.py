@@ -103,7 +103,9 @@ def test_hostile_poses_are_rejected_and_the_flight_completes(fly, monkeypatch):
             holder["inj"] = Injector(endpoints[0]).__enter__()
 
     try:
-        result, summary = fly("hsc", mission=SHORT, on_status=on_status)
+        # NS: Eq. 9 holds the altitude within ~1 cm on the realistic vehicle, so a junk pose reaching the estimate
+        # would show (the HSC's own altitude wanders by 7 cm there).
+        result, summary = fly("ns", mission=SHORT, on_status=on_status)
     finally:
         if "inj" in holder:
             holder["inj"].__exit__(None, None, None)

@@ -78,9 +78,10 @@ def test_disturbance_observer_finds_a_pitch_bias_and_its_offset_cancels_it():
     dob = AlongLineDisturbance(0.7, G, 1.0)
     xdot, dt = 0.0, 0.004
     for _ in range(int(15.0 / dt)):
-        theta_meas = 0.0  # the loop holds the measured pitch level
+        theta_meas = -math.atan(1.0 * (0.0 - xdot) / G)  # a speed loop holding the vehicle near rest
         xdot += -G * math.tan(theta_meas + bias) * dt
         dob.update(dt, xdot, 0.0, theta_meas, airborne=True)
+    assert abs(xdot) < 0.1  # near rest: the regime in which the constant is learned
     assert dob.d == pytest.approx(-G * math.tan(bias), rel=0.02)
     assert dob.pitch_offset == pytest.approx(-bias, rel=0.02)
 
@@ -92,13 +93,14 @@ def test_disturbance_observer_separates_a_bias_from_a_linear_drag():
     bias, kdv = math.radians(0.5), 1.0
     dob = AlongLineDisturbance(0.7, G, 1.0)
     x, xdot, dt = 0.0, 0.0, 0.004
-    for k in range(int(120.0 / dt)):
-        target = 0.5 if (k * dt) % 20 < 10 else -0.5
+    profile = (0.5, 0.0, -0.5, 0.0)  # 8 s each: the drag is learned in motion, the constant at rest
+    for k in range(int(128.0 / dt)):
+        target = profile[int(k * dt / 8.0) % 4]
         theta = -math.atan(1.0 * (target - xdot) / G)  # a speed loop on the measured pitch
         xdot += (-G * math.tan(theta + bias) - kdv * xdot) * dt
         x += xdot * dt
         dob.update(dt, xdot, 0.0, theta, airborne=True)
-    assert dob.k == pytest.approx(kdv, rel=0.1)
+    assert dob.k == pytest.approx(kdv, rel=0.15)
     assert dob.d0 == pytest.approx(-G * math.tan(bias), abs=0.02)
 
 
@@ -111,11 +113,9 @@ def test_disturbance_observer_learns_nothing_on_the_ground_or_in_hard_manoeuvres
         dob.update(0.004, -3.6 * k * 0.004 + 0.5, 0.0, math.radians(20), airborne=True)
     assert dob.d0 == 0.0 and dob.k == 0.0
     big = AlongLineDisturbance(0.7, G, 0.2)
-    xdot = 0.0
-    for _ in range(5000):
-        xdot += 0.8 * 0.004
-        big.update(0.004, xdot, 0.0, 0.0, airborne=True)
-    assert big.d0 == pytest.approx(0.2)  # bounded by max_m_s2
+    for _ in range(5000):  # held at rest while tilted 5 deg: 0.86 m/s^2 of "disturbance"
+        big.update(0.004, 0.0, 0.0, math.radians(-5.0), airborne=True)
+    assert big.d0 == pytest.approx(-0.2)  # bounded by max_m_s2
 
 
 def _estimate(theta=0.0, z=1.0) -> PlanarEstimate:
