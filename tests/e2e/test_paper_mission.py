@@ -39,6 +39,10 @@ def test_law_flies_paper_mission(fly, controller, autopilot):
     order = [e["to"] for e in result.events if e["type"] == "state"]
     assert order == ["stream_idle", "arming", "enter_offboard", "takeoff", "mission", "land", "spool_down", "disarm",
                      "done"]
+    # How the real SITLs end every flight (README "Real autopilots"): PX4 detects the landing at thrust 0 and takes
+    # our disarm (MulticopterLandDetector.cpp); ArduCopter in GUIDED_NOGPS never does and refuses it, so its LAND
+    # finishes (land_detector.cpp update_throttle_mix, AP_Arming_Copter::disarm).
+    assert summary["landing"] == {"px4": "disarmed", "ardupilot": "autopilot_land"}[autopilot], summary["landing"]
 
 
 @pytest.mark.parametrize("autopilot", ["ardupilot"])
