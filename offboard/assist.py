@@ -168,7 +168,12 @@ class AlongLineDisturbance:
     EKF pitch drifted 0.5-2 deg from the true one in our flights; a centre of gravity off the thrust axis; steady
     wind); ``k`` the rotor and body drag that grows with speed (PX4 SIH applies ``SIH_KDV`` = 1 N/(m/s) to its 1 kg
     quad), which a constant estimate would only follow with a lag and then carry past the set-point. Compensating
-    ``d(v)`` at the current speed leaves the law the paper's drag-free model.
+    ``d(v)`` at the current speed leaves the law the paper's drag-free model, provided the compensation turns the
+    vehicle as ``d`` changes: ``pitch_offset_rate`` (``d' = -k xdd``, ``xdd`` the observer's acceleration) is fed
+    forward into the rate setpoint and taken out of the law's pitch rate, so the law never sees the compensation.
+    Without it the law had to turn the vehicle through the offset with its own small torque (NS's 0.1 N m), and on
+    the simulated PX4 NS settled in 18.4, 15.7, 13.5 s instead of the drag-free 10.2, 8.7, 7.6; with it, 11.1, 9.0,
+    7.8 (and NLB 5.6, 4.3, 3.8 instead of 6.1, 5.2, 4.8).
 
     Learning runs only while airborne and not tilted beyond 30 deg (the ground holds a vehicle that rests on it),
     and only while ``|xdd_model|`` and ``|zdd|`` stay under ``learn_max_accel_m_s2``: the mocap velocity lags the
@@ -183,8 +188,6 @@ class AlongLineDisturbance:
     """Speed that scales the drag gain [m/s] (typical cruise of the paper's mission)."""
     V_SPLIT = 0.1
     """Below this speed [m/s] the constant ``d0`` learns, above it the drag ``k``."""
-    LEAD_S = 0.2
-    """How far ahead the drag is compensated [s]: the attitude loop's and the velocity filter's delay."""
 
     def __init__(self, bandwidth_rad_s: float, g: float, max_m_s2: float,
                  learn_max_accel_m_s2: float = 1.0) -> None:
@@ -199,14 +202,14 @@ class AlongLineDisturbance:
         self._zdd = 0.0
         self._xdot = 0.0
         self._accel = 0.0
+        self.pitch_offset_rate = 0.0
+        """Rate of ``pitch_offset`` [rad/s] at the last update: the vehicle must turn at this rate for the
+        compensation to follow the disturbance (class docstring)."""
 
     @property
     def d(self) -> float:
-        """The disturbance at the speed the vehicle will have when a pitch sent now takes effect [m/s^2]: the newest
-        speed plus ``LEAD_S`` of the newest acceleration (the compensation reaches the plant through the
-        autopilot's attitude loop; compensating a decelerating vehicle's drag at its old, higher speed pushes it past
-        the set-point)."""
-        return self.d0 - self.k * (self._xdot + self.LEAD_S * self._accel)
+        """The disturbance at the newest speed [m/s^2]."""
+        return self.d0 - self.k * self._xdot
 
     @property
     def pitch_offset(self) -> float:
@@ -215,13 +218,23 @@ class AlongLineDisturbance:
     def update(self, dt: float, xdot: float, zdot: float, theta: float, airborne: bool) -> float:
         if not (dt > 0 and math.isfinite(xdot) and math.isfinite(zdot) and math.isfinite(theta)):
             return self.d
+        d = self._learn(dt, xdot, zdot, theta, airborne)
+        # d/dt atan(d / g) with d' = -k xdd: the observer's acceleration (its model's from the current pitch in a
+        # hard manoeuvre), so no lag, no difference, and none at rest (the model's acceleration alone is not zero
+        # there: it carries whatever the observer has not yet learned, and that would bias the law's pitch rate)
+        accel = self._accel if self._xdot != 0.0 else 0.0
+        r = d / self.g
+        self.pitch_offset_rate = -self.k * accel / self.g / (1.0 + r * r)
+        return d
+
+    def _learn(self, dt: float, xdot: float, zdot: float, theta: float, airborne: bool) -> float:
         self._xdot = xdot if airborne else 0.0
-        self._accel = 0.0
         if self._zdot is not None:
             alpha = dt * self.w / (1.0 + dt * self.w)
             self._zdd += alpha * ((zdot - self._zdot) / dt - self._zdd)
         self._zdot = zdot
         a_model = -(self.g + self._zdd) * math.tan(theta)
+        self._accel = a_model + self.d
         if (not airborne or abs(theta) > math.radians(30) or abs(a_model) > self.learn_max
                 or abs(self._zdd) > self.learn_max):
             self._v = None  # restart from the measurement when learning resumes
@@ -229,10 +242,10 @@ class AlongLineDisturbance:
         if self._v is None:
             self._v = xdot
             return self.d
-        self._accel = a_model + self.d0 - self.k * xdot
         err = xdot - self._v
         w2 = self.w * self.w
-        self._v += (a_model + self.d0 - self.k * xdot + 2.0 * self.w * err) * dt
+        self._accel = a_model + self.d0 - self.k * xdot + 2.0 * self.w * err
+        self._v += self._accel * dt
         # One parameter per regime: near rest only the constant is observable, in motion the drag (with both
         # adapting at once a one-way flight cannot tell them apart, and a wrong constant carries past the set-point).
         if abs(xdot) < self.V_SPLIT:
@@ -243,26 +256,39 @@ class AlongLineDisturbance:
 
 
 class AttitudeAlignment:
-    """``roll``, ``pitch`` [rad]: the autopilot's estimate minus the mocap's, low-passed (module docstring).
+    """``roll``, ``pitch`` [rad]: the autopilot's estimate minus the mocap's, low-passed (module docstring);
+    ``pitch_rate_bias`` [rad/s]: the autopilot's pitch rate minus the mocap pitch's rate.
 
-    ``update(dt, roll_ap, pitch_ap, roll_mocap, pitch_mocap, rate)`` with the newest of both; it learns only while
-    the vehicle rotates slower than ``max_rate_rad_s`` (the two attitudes arrive with different latencies, so in a
-    fast rotation their difference is timing) and keeps each offset within ``max_offset_rad``.
+    ``update(dt, roll_ap, pitch_ap, roll_mocap, pitch_mocap, rate)`` with the newest of both and the autopilot's
+    pitch rate; it learns only while the vehicle rotates slower than ``max_rate_rad_s`` (the two attitudes arrive
+    with different latencies, so in a fast rotation their difference is timing) and keeps each offset within
+    ``max_offset_rad``. The rate bias comes from a second-order observer that integrates the autopilot's rate
+    against the mocap pitch (bandwidth ``bias_bandwidth_rad_s``, bounded by ``max_bias_rad_s``): PX4 SIH's rates
+    carried 1-2 mrad/s of gyro bias after its EKF's own correction, and NS's nested saturations weigh the pitch rate
+    as much as the pitch, so that bias held NS 0.07 m short of its set-point, at rest, for the last 6 s of a segment.
     """
 
     def __init__(self, tau_s: float = 0.2, max_rate_rad_s: float = 0.3,
-                 max_offset_rad: float = math.radians(10.0)) -> None:
+                 max_offset_rad: float = math.radians(10.0), bias_bandwidth_rad_s: float = 0.5,
+                 max_bias_rad_s: float = 0.05) -> None:
         self.tau_s = float(tau_s)
         self.max_rate = float(max_rate_rad_s)
         self.max_offset = float(max_offset_rad)
+        self.bias_w = float(bias_bandwidth_rad_s)
+        self.max_bias = float(max_bias_rad_s)
         self.roll = 0.0
         self.pitch = 0.0
+        self.pitch_rate_bias = 0.0
         self.samples = 0
+        self._pitch_hat: float | None = None
 
     def update(self, dt: float, roll_ap: float, pitch_ap: float, roll_mocap: float, pitch_mocap: float,
                rate: float) -> None:
         values = (dt, roll_ap, pitch_ap, roll_mocap, pitch_mocap, rate)
-        if not all(math.isfinite(v) for v in values) or dt <= 0 or abs(rate) > self.max_rate:
+        if not all(math.isfinite(v) for v in values) or dt <= 0:
+            return
+        self._learn_rate_bias(dt, pitch_mocap, rate)
+        if abs(rate) > self.max_rate:
             return
         # the first samples set the offset at once; then a first-order low-pass
         k = 1.0 if self.samples == 0 else dt / (self.tau_s + dt)
@@ -270,6 +296,18 @@ class AttitudeAlignment:
         self.roll = max(-lim, min(lim, self.roll + k * (math.remainder(roll_ap - roll_mocap, math.tau) - self.roll)))
         self.pitch = max(-lim, min(lim, self.pitch + k * (pitch_ap - pitch_mocap - self.pitch)))
         self.samples += 1
+
+    def _learn_rate_bias(self, dt: float, pitch_mocap: float, rate: float) -> None:
+        """pitch_hat' = rate - b + 2 w e, b' = -w^2 e, e = pitch_mocap - pitch_hat (b learns only while slow)."""
+        if self._pitch_hat is None:
+            self._pitch_hat = pitch_mocap
+            return
+        w = self.bias_w
+        e = pitch_mocap - self._pitch_hat
+        self._pitch_hat += (rate - self.pitch_rate_bias + 2.0 * w * e) * dt
+        if abs(rate) <= self.max_rate:
+            lim = self.max_bias
+            self.pitch_rate_bias = max(-lim, min(lim, self.pitch_rate_bias - w * w * e * dt))
 
 
 class HoverSettle:

@@ -58,9 +58,12 @@ class PipelineOutput:
         return self.theta_sp is not None
 
 
-def replace_pitch(pitch: PitchReference, theta: float, tilt_max: float) -> PitchReference:
-    """``pitch`` with its ``theta_ref`` moved to ``theta`` (tilt-limited again)."""
-    theta, rate, limited = limit_tilt(theta, pitch.thetadot_ref, tilt_max)
+def replace_pitch(pitch: PitchReference, theta: float, tilt_max: float,
+                  thetadot: float | None = None) -> PitchReference:
+    """``pitch`` with its ``theta_ref`` moved to ``theta`` and its rate to ``thetadot`` (default: kept),
+    tilt-limited again."""
+    rate = pitch.thetadot_ref if thetadot is None else thetadot
+    theta, rate, limited = limit_tilt(theta, rate, tilt_max)
     return PitchReference(theta, rate, pitch.limited or limited)
 
 
@@ -112,13 +115,22 @@ class CommandPipeline:
 
     def engage(self, est: PlanarEstimate) -> None:
         """Seed the torque -> attitude integrator from the measured attitude (entering TAKEOFF), in the law's frame
-        (the measured pitch less the disturbance observer's offset)."""
-        self.torque_to_attitude.reset(est.state.theta - self._pitch_offset(), est.state.thetadot)
+        (the measured pitch and rate less the offset and its rate)."""
+        self.torque_to_attitude.reset(est.state.theta - self._pitch_offset(),
+                                      est.state.thetadot - self._pitch_offset_rate())
 
     def _pitch_offset(self) -> float:
         """Law frame -> the autopilot's: the attitude alignment plus the disturbance observer's pitch."""
         align = 0.0 if self.alignment is None else self.alignment.pitch
         return align + (0.0 if self.disturbance is None else self.disturbance.pitch_offset)
+
+    def _pitch_offset_rate(self) -> float:
+        """Law frame -> the autopilot's, for the pitch rate [rad/s]: the disturbance observer's pitch rate (a
+        physical turn of the vehicle, fed forward outside the law so that the law sees the paper's drag-free plant)
+        plus the autopilot's rate bias against the mocap (the alignment's pitch is not here: it is the autopilot's
+        estimate drifting, not the vehicle turning)."""
+        bias = 0.0 if self.alignment is None else self.alignment.pitch_rate_bias
+        return bias + (0.0 if self.disturbance is None else self.disturbance.pitch_offset_rate)
 
     def _align(self, dt: float, est: PlanarEstimate) -> tuple[float, float]:
         """Update the attitude alignment; the (roll, pitch) offsets of the autopilot's frame from the mocap's."""
@@ -138,7 +150,9 @@ class CommandPipeline:
         law, params = (self.takeoff_law, self.takeoff_params) if assist else (self.law, self.params)
         roll_align, pitch_align = self._align(dt, est)
         offset = self._pitch_offset()
-        state = est.state if offset == 0.0 else dataclasses.replace(est.state, theta=est.state.theta - offset)
+        offset_rate = self._pitch_offset_rate()
+        state = est.state if offset == 0.0 and offset_rate == 0.0 else dataclasses.replace(
+            est.state, theta=est.state.theta - offset, thetadot=est.state.thetadot - offset_rate)
         try:
             cmd = law.compute(t_phase, state, ref, params)
         except LAW_ERRORS as exc:
@@ -150,8 +164,9 @@ class CommandPipeline:
                                            cfg.failsafe.fallback_thrust_ratio)
             return PipelineOutput(cmd, sp, False, None, error)
         pitch = self.torque_to_attitude.step(cmd, dt)
-        if offset != 0.0:  # back from the law's frame to the vehicle's (offboard.assist)
-            pitch = replace_pitch(pitch, pitch.theta_ref + offset, self.cfg.attitude.tilt_max)
+        if offset != 0.0 or offset_rate != 0.0:  # back from the law's frame to the vehicle's (offboard.assist)
+            pitch = replace_pitch(pitch, pitch.theta_ref + offset, self.cfg.attitude.tilt_max,
+                                  pitch.thetadot_ref + offset_rate)
         yaw_offset = 0.0
         if est.yaw_mocap is not None:
             # Command the heading in the autopilot's frame so that the physical heading is the flight line.

@@ -38,8 +38,11 @@ def tick_record(tick, state: str, est, ref: Reference | None, cmd: Command | Non
            if pipeline is not None and pipeline.hover_estimator is not None else {}),
         **({"disturbance_m_s2": pipeline.disturbance.d}
            if pipeline is not None and pipeline.disturbance is not None else {}),
-        **({"attitude_offset": [pipeline.alignment.roll, pipeline.alignment.pitch]}
+        **({"attitude_offset": [pipeline.alignment.roll, pipeline.alignment.pitch],
+            "pitch_rate_bias": pipeline.alignment.pitch_rate_bias}
            if pipeline is not None and pipeline.alignment is not None else {}),
+        **({"disturbance_pitch_rate": pipeline.disturbance.pitch_offset_rate}
+           if pipeline is not None and pipeline.disturbance is not None else {}),
         "inputs": {
             "pose_seq": None if pose is None else pose.seq,
             "pose_t_capture_ns": None if pose is None else pose.t_capture_ns,

@@ -11,7 +11,9 @@ One SITL at a time per machine (PX4 sends every instance's GCS link to 14550).
 
 Priority: the flights are real time, so when the harness may (root, or ``PVTOL_SITL_NICE`` set) it runs the SITL,
 the mocap bridge and the loop at ``nice -10``: on a 2-core machine a test suite running beside them otherwise
-stalled the loop for up to 1.1 s (both staleness failsafes fired).
+stalled the loop for up to 1.1 s (both staleness failsafes fired). On a machine loaded beyond that (load 8 on 2
+cores: four helper sessions' test suites at nice 10 still starved the mocap bridge for 0.2 s during take-off),
+``PVTOL_SITL_RTPRIO`` gives them real-time round-robin scheduling instead.
 """
 
 from __future__ import annotations
@@ -65,6 +67,10 @@ def _free_port() -> int:
 
 
 def _priority() -> list[str]:
+    """The command prefix that raises the flight's processes (module docstring): ``PVTOL_SITL_RTPRIO=N`` runs them
+    round-robin real-time at priority N (``chrt -r``), for a machine that is busier than ``nice`` can hold off."""
+    if rtprio := os.environ.get("PVTOL_SITL_RTPRIO", ""):
+        return ["chrt", "-r", rtprio]
     nice = os.environ.get("PVTOL_SITL_NICE", "-10" if os.geteuid() == 0 else "")
     return ["nice", "-n", nice] if nice else []
 

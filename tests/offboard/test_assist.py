@@ -10,7 +10,14 @@ import math
 import pytest
 
 from controllers.types import PlanarState, Reference
-from offboard.assist import AlongLineDisturbance, AssistConfig, HoverSettle, TakeoffLaw, TakeoffParams
+from offboard.assist import (
+    AlongLineDisturbance,
+    AssistConfig,
+    AttitudeAlignment,
+    HoverSettle,
+    TakeoffLaw,
+    TakeoffParams,
+)
 from offboard.command_pipeline import CommandPipeline, torque_setpoint_mode
 from offboard.config import OffboardConfig, config_from_dict
 from offboard.estimator import PlanarEstimate
@@ -104,6 +111,25 @@ def test_disturbance_observer_separates_a_bias_from_a_linear_drag():
     assert dob.d0 == pytest.approx(-G * math.tan(bias), abs=0.02)
 
 
+def test_disturbance_offset_rate_is_the_derivative_of_the_offset_along_a_flight():
+    """With the drag learned, the offset atan(d/g) changes as the speed does; its rate, computed from the current
+    pitch (no difference, no lag), matches the finite difference of the offset along an accelerating flight."""
+    kdv = 1.0
+    dob = AlongLineDisturbance(1.2, G, 1.0)
+    dob.k = kdv
+    xdot, dt, offsets, rates = 0.2, 0.004, [], []
+    for k in range(500):
+        theta = math.radians(-3.0 + 2.0 * math.sin(k * dt))  # accelerating, then braking
+        xdot += (-G * math.tan(theta) - kdv * xdot) * dt
+        dob.update(dt, xdot, 0.0, theta, airborne=True)
+        offsets.append(dob.pitch_offset)
+        rates.append(dob.pitch_offset_rate)
+    diffs = [(b - a) / dt for a, b in zip(offsets, offsets[1:], strict=False)]
+    assert max(abs(r) for r in rates) > 0.02  # a rate the law would otherwise have to fly with its own torque
+    for r, fd in zip(rates[1:], diffs, strict=True):
+        assert r == pytest.approx(fd, abs=2e-3)
+
+
 def test_disturbance_observer_learns_nothing_on_the_ground_or_in_hard_manoeuvres():
     dob = AlongLineDisturbance(0.7, G, 1.0)
     for k in range(2000):
@@ -161,6 +187,64 @@ def test_the_law_sees_the_pitch_less_the_disturbance_offset_and_its_output_goes_
     off = _pipeline("px4", controller="hsc", params="sim", assist=AssistConfig(disturbance_observer=False))
     out0 = off.step(0.0, 0.004, _estimate(theta=0.0), Reference.setpoint(0.0, 1.0))
     assert out.theta_sp == pytest.approx(out0.theta_sp + math.radians(-1.0), abs=1e-9)
+
+
+def test_alignment_finds_the_autopilots_pitch_rate_bias_against_the_mocap():
+    """The autopilot's rate reads 2 mrad/s high (PX4 SIH after its EKF's correction); the mocap pitch is the truth,
+    with its own noise. Within 20 s of NS-like motion the observer has the bias to 0.3 mrad/s; it holds it through
+    a fast manoeuvre (1 rad/s, timing not bias) instead of learning the two attitudes' latency."""
+    import random
+    rng = random.Random(1)
+    bias, dt = 0.002, 0.004
+    a = AttitudeAlignment()
+    for k in range(int(20.0 / dt)):
+        t = k * dt
+        true_rate = 0.02 * math.cos(0.5 * t)
+        true_pitch = 0.04 * math.sin(0.5 * t)
+        a.update(dt, 0.0, true_pitch, 0.0, true_pitch + rng.gauss(0.0, 0.0005), true_rate + bias + rng.gauss(0, 0.01))
+    assert a.pitch_rate_bias == pytest.approx(bias, abs=3e-4)
+    learned = a.pitch_rate_bias
+    for k in range(50):  # 0.2 s at 1 rad/s, the mocap 25 ms late
+        pitch = 1.0 * k * dt
+        a.update(dt, 0.0, pitch, 0.0, pitch - 0.025, 1.0 + bias)
+    assert a.pitch_rate_bias == learned
+
+
+def test_the_rate_bias_is_taken_out_of_what_the_law_sees_and_put_back_on_what_is_sent():
+    p = _pipeline("px4", controller="ns", assist=AssistConfig(disturbance_observer=False))
+    p.alignment.pitch_rate_bias = 0.003
+    p.alignment.update = lambda *a, **k: None  # hold the injected bias for this tick
+    est = dataclasses.replace(_estimate(), state=_state(thetadot=0.01), pitch_mocap=0.0, roll_mocap=0.0)
+    out = p.step(0.0, 0.004, est, Reference.setpoint(0.0, 1.0))
+    q = _pipeline("px4", controller="ns", assist=AssistConfig(disturbance_observer=False, attitude_alignment=False))
+    out0 = q.step(0.0, 0.004, dataclasses.replace(_estimate(), state=_state(thetadot=0.007)),
+                  Reference.setpoint(0.0, 1.0))
+    assert out.command.u2 == pytest.approx(out0.command.u2, abs=1e-12)  # the law saw the true rate
+    assert out.setpoint.body_rates_frd[1] == pytest.approx(out0.setpoint.body_rates_frd[1] + 0.003, abs=1e-6)
+
+
+def test_the_offset_rate_is_fed_forward_and_hidden_from_the_law():
+    """The law sees the measured pitch rate less the offset's rate, and the rate setpoint carries it: the same
+    law output reaches the vehicle turned by exactly the compensation's rate (PX4 body rates)."""
+    p = _pipeline("px4", controller="ns")
+    p.disturbance.pitch_offset_rate = 0.05
+    seen = []
+    law = p.law
+
+    class Spy:
+        def compute(self, t, state, ref, params):
+            seen.append(state.thetadot)
+            return law.compute(t, state, ref, params)
+
+    p.law = Spy()
+    p.disturbance.update = lambda *a, **k: p.disturbance.d  # hold the injected rate for this tick
+    est = dataclasses.replace(_estimate(), state=_state(thetadot=0.02))
+    out = p.step(0.0, 0.004, est, Reference.setpoint(0.0, 1.0))
+    q = _pipeline("px4", controller="ns", assist=AssistConfig(disturbance_observer=False))
+    out0 = q.step(0.0, 0.004, dataclasses.replace(_estimate(), state=_state(thetadot=0.02 - 0.05)),
+                  Reference.setpoint(0.0, 1.0))
+    assert seen == [pytest.approx(0.02 - 0.05)]
+    assert out.setpoint.body_rates_frd[1] == pytest.approx(out0.setpoint.body_rates_frd[1] + 0.05, abs=1e-6)
 
 
 def test_paper_exact_runs_have_none_of_it():
