@@ -67,7 +67,8 @@ class AssistConfig:
     ``disturbance_observer``: estimate and cancel the along-line disturbance (``AlongLineDisturbance``, bandwidth
     ``disturbance_bandwidth_rad_s``, estimate bounded by ``disturbance_max_m_s2``). ``attitude_alignment``: command
     roll and pitch in the autopilot's attitude frame (``AttitudeAlignment``, time constant
-    ``attitude_alignment_tau_s``)."""
+    ``attitude_alignment_tau_s``). ``rate_observer_hz``: a torque law's pitch rate is the rate it commanded plus
+    the measured tracking error low-passed at this frequency (``CommandedRateObserver``; 0 = the measured rate)."""
 
     enabled: bool = True
     takeoff: str = "assist"
@@ -86,6 +87,7 @@ class AssistConfig:
     disturbance_max_m_s2: float = 1.0
     attitude_alignment: bool = True
     attitude_alignment_tau_s: float = 0.2
+    rate_observer_hz: float = 2.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -101,6 +103,8 @@ class AssistConfig:
                      "disturbance_max_m_s2", "attitude_alignment_tau_s"):
             _positive(name, getattr(self, name))
         _positive("tilt_max_deg", self.tilt_max_deg)
+        if self.rate_observer_hz != 0:
+            _positive("rate_observer_hz", self.rate_observer_hz)
         if self.tilt_max_deg > 45:
             raise ValueError(f"tilt_max_deg must be <= 45, got {self.tilt_max_deg!r}")
         if self.settle_max_s < self.settle_min_s:
@@ -308,6 +312,37 @@ class AttitudeAlignment:
         if abs(rate) <= self.max_rate:
             lim = self.max_bias
             self.pitch_rate_bias = max(-lim, min(lim, self.pitch_rate_bias - w * w * e * dt))
+
+
+class CommandedRateObserver:
+    """A torque law's pitch rate from what it commanded: ``update(dt, measured, commanded) -> rate``, the rate
+    commanded on the previous tick plus the measured tracking error low-passed at ``cutoff_hz``.
+
+    In rate mode the autopilot's rate loop (PX4: ~20 rad/s of bandwidth) makes the vehicle turn at the commanded
+    rate; what it misses, the tracking error, is slow. The gyro's noise is not: PX4 SIH's pitch rate carries 0.027
+    rad/s of noise after the estimator's 10 Hz filter, and NS's nested saturations turn it into 0.086 N m of torque
+    noise against a bound of 0.1, saturated a third of the time; near its set-point NS's small signal was buried
+    and it wandered +-0.1 m for the last 10 s of a segment. Filtering only the tracking error keeps the commanded
+    rate's dynamics without lag and cuts the noise by sqrt(2 / 10).
+    """
+
+    def __init__(self, cutoff_hz: float) -> None:
+        self.w = 2.0 * math.pi * float(cutoff_hz)
+        self.error = 0.0
+        self.primed = False
+
+    def reset(self) -> None:
+        self.error = 0.0
+        self.primed = False
+
+    def update(self, dt: float, measured: float, commanded: float) -> float:
+        if not (dt > 0 and math.isfinite(measured) and math.isfinite(commanded)):
+            return measured
+        if not self.primed:
+            self.error, self.primed = measured - commanded, True
+        else:
+            self.error += dt * self.w / (1.0 + dt * self.w) * (measured - commanded - self.error)
+        return commanded + self.error
 
 
 class HoverSettle:

@@ -27,7 +27,13 @@ from controllers.registry import get as get_law
 from controllers.types import Command, Reference
 from interfaces.frames import body_rates_from_euler_rates
 from offboard import autopilot_flavour as af
-from offboard.assist import AlongLineDisturbance, AttitudeAlignment, TakeoffLaw, TakeoffParams
+from offboard.assist import (
+    AlongLineDisturbance,
+    AttitudeAlignment,
+    CommandedRateObserver,
+    TakeoffLaw,
+    TakeoffParams,
+)
 from offboard.attitude_interface import PitchReference, TorqueToAttitude, limit_tilt
 from offboard.config import OffboardConfig
 from offboard.estimator import PlanarEstimate
@@ -102,6 +108,11 @@ class CommandPipeline:
         self.alignment: AttitudeAlignment | None = None
         if a.enabled and a.attitude_alignment:
             self.alignment = AttitudeAlignment(a.attitude_alignment_tau_s)
+        self.rate_observer: CommandedRateObserver | None = None
+        if a.enabled and a.rate_observer_hz > 0:
+            self.rate_observer = CommandedRateObserver(a.rate_observer_hz)
+        self._rate_commanded: float | None = None
+        """The pitch rate the torque law commanded on the last tick, in its frame (None: it was not a torque law)."""
         self.hover_thrust = float(hover_thrust)
         self.torque_to_attitude = TorqueToAttitude(self.params.J, cfg.attitude.tilt_max, cfg.attitude.pitch_rate_max)
         t = cfg.thrust
@@ -132,6 +143,18 @@ class CommandPipeline:
         bias = 0.0 if self.alignment is None else self.alignment.pitch_rate_bias
         return bias + (0.0 if self.disturbance is None else self.disturbance.pitch_offset_rate)
 
+    def _note_rate_commanded(self, cmd: Command, pitch) -> None:
+        """Keep what this tick commands for the rate observer: a torque law's rate (with the rate mode's lead);
+        anything else resets the observer."""
+        mode = self.torque_setpoint
+        if cmd.theta_d is None and mode in ("rates", "attitude_rates"):
+            lead = cmd.u2 / self.params.J * self.cfg.attitude.rate_lead_s if mode == "rates" else 0.0
+            self._rate_commanded = pitch.thetadot_ref + lead
+        else:
+            self._rate_commanded = None
+            if self.rate_observer is not None:
+                self.rate_observer.reset()
+
     def _align(self, dt: float, est: PlanarEstimate) -> tuple[float, float]:
         """Update the attitude alignment; the (roll, pitch) offsets of the autopilot's frame from the mocap's."""
         a = self.alignment
@@ -151,8 +174,11 @@ class CommandPipeline:
         roll_align, pitch_align = self._align(dt, est)
         offset = self._pitch_offset()
         offset_rate = self._pitch_offset_rate()
-        state = est.state if offset == 0.0 and offset_rate == 0.0 else dataclasses.replace(
-            est.state, theta=est.state.theta - offset, thetadot=est.state.thetadot - offset_rate)
+        thetadot = est.state.thetadot - offset_rate
+        if self.rate_observer is not None and self._rate_commanded is not None:
+            thetadot = self.rate_observer.update(dt, thetadot, self._rate_commanded)
+        state = est.state if offset == 0.0 and thetadot == est.state.thetadot else dataclasses.replace(
+            est.state, theta=est.state.theta - offset, thetadot=thetadot)
         try:
             cmd = law.compute(t_phase, state, ref, params)
         except LAW_ERRORS as exc:
@@ -164,6 +190,7 @@ class CommandPipeline:
                                            cfg.failsafe.fallback_thrust_ratio)
             return PipelineOutput(cmd, sp, False, None, error)
         pitch = self.torque_to_attitude.step(cmd, dt)
+        self._note_rate_commanded(cmd, pitch)
         if offset != 0.0 or offset_rate != 0.0:  # back from the law's frame to the vehicle's (offboard.assist)
             pitch = replace_pitch(pitch, pitch.theta_ref + offset, self.cfg.attitude.tilt_max,
                                   pitch.thetadot_ref + offset_rate)

@@ -14,6 +14,7 @@ from offboard.assist import (
     AlongLineDisturbance,
     AssistConfig,
     AttitudeAlignment,
+    CommandedRateObserver,
     HoverSettle,
     TakeoffLaw,
     TakeoffParams,
@@ -221,6 +222,29 @@ def test_the_rate_bias_is_taken_out_of_what_the_law_sees_and_put_back_on_what_is
                   Reference.setpoint(0.0, 1.0))
     assert out.command.u2 == pytest.approx(out0.command.u2, abs=1e-12)  # the law saw the true rate
     assert out.setpoint.body_rates_frd[1] == pytest.approx(out0.setpoint.body_rates_frd[1] + 0.003, abs=1e-6)
+
+
+def test_rate_observer_follows_the_commanded_rate_without_lag_and_cuts_the_gyro_noise():
+    """A rate loop that tracks its command with a 50 ms lag, the gyro with 0.027 rad/s of noise: the observer's
+    rate follows a 1 rad/s^2 ramp of the command with the rate loop's own lag only (no filter lag added) and has
+    half the noise of the measurement."""
+    import random
+    import statistics
+    rng = random.Random(2)
+    obs, dt, tau = CommandedRateObserver(2.0), 0.004, 0.05
+    actual, errs_obs, errs_meas = 0.0, [], []
+    for k in range(2500):
+        commanded = 1.0 * k * dt if k < 500 else 2.0  # a ramp, then a hold
+        actual += dt / tau * (commanded - actual)
+        measured = actual + rng.gauss(0.0, 0.027)
+        rate = obs.update(dt, measured, commanded)
+        if k > 1000:
+            errs_obs.append(rate - actual)
+            errs_meas.append(measured - actual)
+        if k == 499:
+            assert abs(rate - actual) < 0.06  # within the rate loop's own lag (0.05 rad/s) plus noise
+    assert statistics.pstdev(errs_obs) < 0.5 * statistics.pstdev(errs_meas)
+    assert abs(statistics.fmean(errs_obs)) < 0.005
 
 
 def test_the_offset_rate_is_fed_forward_and_hidden_from_the_law():
