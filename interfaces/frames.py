@@ -288,6 +288,35 @@ class MocapFrame:
         return self.position_from_ned(position_ned), self.quat_from_ned(q_frd_ned)
 
 
+# --- the mocap systems' axis conventions (``pvtol mocap-bridge --system``) --------------------------------------------
+#
+# What each system streams by default, as a ``MOCAP_FRAMES`` source; the room's yaw offset and an ``--up`` override
+# go through ``system_frame``. The rigid body must be defined level, nose along the ground X axis (frames table).
+
+SYSTEM_FRAMES = {
+    "natnet": "yup",      # OptiTrack Motive streaming, "Up Axis" Y (default); Motive's Z-up option streams (x, -z, y)
+    "optitrack": "yup",   # libmotioncapture's NatNet backend passes Motive's axes through unchanged
+    "vicon": "zup",       # Vicon DataStream (Tracker, Nexus): X, Y, Z up
+    "qualisys": "zup",    # QTM real-time protocol 6D: X, Y, Z up (QTM's default global frame)
+    "vrpn": "zup",        # as the VRPN server sends it: Vicon Tracker and QTM Z-up; Motive's VRPN stream is Y-up
+    "mock": "zup",        # libmotioncapture's test backend
+}
+"""Default source frame per mocap system name."""
+
+UP_AXES = {"y": "yup", "z": "zup"}
+
+
+def system_frame(system: str, up: str | None = None, yaw_offset_rad: float = 0.0) -> MocapFrame:
+    """The ``MocapFrame`` of a mocap system's stream: its default axes (``SYSTEM_FRAMES``), or ``up`` "y" / "z"."""
+    if up is not None:
+        if up not in UP_AXES:
+            raise ValueError(f"mocap up axis {up!r} must be y or z")
+        return MocapFrame(UP_AXES[up], yaw_offset_rad)
+    if system not in SYSTEM_FRAMES:
+        raise ValueError(f"mocap system {system!r} must be one of {', '.join(SYSTEM_FRAMES)}")
+    return MocapFrame(SYSTEM_FRAMES[system], yaw_offset_rad)
+
+
 # --- geodetic -> local NED (MAVLink ground truth given as lat/lon/alt) -----------------------------------------------
 
 WGS84_A_M = 6378137.0
