@@ -157,6 +157,14 @@ class MocapConfig:
     """Pose jumps: (t_start_s, duration_s, dx_m, dz_m[, dpitch_deg[, dyaw_deg]]) in sim time: the published pose is
     offset by dx along the flight line, dz up, dpitch nose-up, dyaw about the vertical, for duration_s (a marker
     swap) or, with duration_s = 0, for good (a re-zeroed rigid body)."""
+    transport: str = "zenoh"
+    """"zenoh": native v1 poses on mocap/<body>/pose; "natnet": streamed as OptiTrack Motive does over UDP
+    (sim_bridge/natnet_server.py), for ``pvtol mocap-bridge`` to put on Zenoh."""
+    natnet_host: str = "127.0.0.1"
+    natnet_port: int = 1510
+    """NatNet command port (0: any free port, logged)."""
+    natnet_multicast: bool = False
+    natnet_version: str = "4.1"
 
     def pose_jumps(self) -> tuple[tuple, ...]:
         """``jumps`` as ``sim_bridge.mocap_emulator.PoseJump`` arguments (t_start_s, duration_s or None, dx_m,
@@ -198,6 +206,13 @@ class MocapConfig:
             raise ValueError(
                 f"occlusion_max_s must be >= occlusion_mean_s ({self.occlusion_mean_s!r}), got {self.occlusion_max_s!r}"
             )
+        if self.transport not in ("zenoh", "natnet"):
+            raise ValueError(f"transport must be zenoh or natnet, got {self.transport!r}")
+        _int(self, "natnet_port", 0, 65535)
+        if not isinstance(self.natnet_multicast, bool):
+            raise ValueError(f"natnet_multicast must be true or false, got {self.natnet_multicast!r}")
+        if self.natnet_version not in ("3.0", "3.1", "4.0", "4.1"):
+            raise ValueError(f"natnet_version must be 3.0, 3.1, 4.0 or 4.1, got {self.natnet_version!r}")
         if self.occlusion_mode not in _DROPOUT_MODES:
             raise ValueError(f"occlusion_mode must be one of {', '.join(_DROPOUT_MODES)}, got {self.occlusion_mode!r}")
         for i, j in enumerate(self.jumps):

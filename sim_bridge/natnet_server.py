@@ -326,3 +326,22 @@ class NatNetMocapEmulator:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def open_vehicle_natnet(cfg) -> NatNetMocapEmulator:
+    """The vehicle's ``[mocap] transport = "natnet"`` stream (a ``VehicleConfig``): its sampler as the Zenoh
+    emulator's, Motive's default Y-up axes, the host clock = the vehicle's stamps in nanoseconds."""
+    from sim_bridge.mocap_emulator import MocapSampler
+
+    mc = cfg.mocap
+    sampler = MocapSampler(mc.rate_hz, mc.latency_s, mc.position_noise_m, mc.attitude_noise_rad, mc.dropouts,
+                           mc.seed, occlusion_rate_hz=mc.occlusion_rate_hz, occlusion_mean_s=mc.occlusion_mean_s,
+                           occlusion_max_s=mc.occlusion_max_s, occlusion_mode=mc.occlusion_mode,
+                           jumps=mc.pose_jumps(), psi_line_rad=cfg.psi_line_rad)
+    emulator = NatNetMocapEmulator(mc.body, sampler, host=mc.natnet_host, command_port=mc.natnet_port,
+                                   multicast=mc.natnet_multicast, version=parse_version(mc.natnet_version))
+    s = emulator.server
+    log.info("mocap: NatNet %s %s on %s:%d (data port %d), body %r id %d at %.0f Hz", mc.natnet_version,
+             "multicast" if s.multicast else "unicast", s.host, s.command_port, s.data_port, mc.body,
+             emulator.body_id, mc.rate_hz)
+    return emulator

@@ -173,6 +173,11 @@ class SimVehicle:
         if MocapEmulator is None:  # pragma: no cover
             log.warning("sim_bridge.mocap_emulator is not available: running without mocap")
             return
+        if cfg.mocap.transport == "natnet":
+            from sim_bridge.natnet_server import open_vehicle_natnet
+
+            self.mocap = open_vehicle_natnet(cfg)
+            return
         z = cfg.zenoh
         try:
             self._session = open_session(listen=z.listen, connect=z.connect, config_file=z.config_file)
@@ -385,7 +390,8 @@ class SimVehicle:
         """Lockstep: wait (wall clock, bounded below the client's 2 s sync timeout) for a mocap subscriber."""
         if self.mocap is None:
             return
-        if not wait_for_subscribers(self.mocap.publisher, timeout_s):
+        waiter = getattr(self.mocap, "wait_for_subscriber", None)  # NatNet: a client connected
+        if not (waiter(timeout_s) if waiter else wait_for_subscribers(self.mocap.publisher, timeout_s)):
             log.warning("lockstep: no mocap subscriber after %.1f s; starting the mocap stream anyway", timeout_s)
 
     # -- the reboot fault ([sim] reboot_at_s) -------------------------------------------------------------------------

@@ -18,6 +18,7 @@ SUBCOMMANDS = (
     "bench",
     "vehicle",
     "mocap_from_mavlink",
+    "mocap_bridge",
     "fly",
     "demo",
     "record",

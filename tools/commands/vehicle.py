@@ -37,6 +37,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--body", metavar="NAME", help="mocap body name (key mocap/NAME/pose, default pvtol)")
     p.add_argument("--mocap-rate", type=float, metavar="HZ", help="mocap rate (default 120)")
     p.add_argument("--no-mocap", action="store_true", help="do not publish mocap (no Zenoh session)")
+    p.add_argument("--mocap", choices=("zenoh", "natnet"), default=None,
+                   help="mocap transport: zenoh (native poses, default) or natnet (streamed as OptiTrack Motive "
+                        "does, for pvtol mocap-bridge)")
+    p.add_argument("--natnet-port", type=int, metavar="N", help="NatNet command port (default 1510)")
+    p.add_argument("--natnet-multicast", action="store_true", help="stream NatNet multicast (default unicast)")
     p.add_argument("--physics-rate", type=float, metavar="HZ", help="physics steps per simulated second (default 1000)")
     p.add_argument("--lockstep", action="store_true", help="lockstep with the offboard loop (docs/contracts.md)")
     p.add_argument(
@@ -85,6 +90,12 @@ def build_config(args: argparse.Namespace):
         mocap["rate_hz"] = args.mocap_rate
     if args.no_mocap:
         mocap["enabled"] = False
+    if args.mocap is not None:
+        mocap["transport"] = args.mocap
+    if args.natnet_port is not None:
+        mocap["natnet_port"] = args.natnet_port
+    if args.natnet_multicast:
+        mocap["natnet_multicast"] = True
     if mocap:
         over["mocap"] = mocap
     if args.physics_rate is not None:

@@ -28,7 +28,8 @@ def _open_session(cfg: MocapBridgeConfig) -> zenoh.Session:
     try:
         return open_session(listen, cfg.zenoh_connect, cfg.zenoh_config)
     except Exception as exc:  # noqa: BLE001 - zenoh raises its own types
-        raise MocapBridgeError(f"zenoh listen {list(listen)} connect {list(cfg.zenoh_connect)}: {exc}") from None
+        reason = str(exc).split(" at /")[0]  # zenoh appends its Rust source locations
+        raise MocapBridgeError(f"zenoh listen {list(listen)} connect {list(cfg.zenoh_connect)}: {reason}") from None
 
 
 def _wait_subscribers(publisher: PosePublisher, timeout_s: float) -> None:

@@ -202,8 +202,11 @@ class MotionCaptureSource:
                 obs.append(Observation(name, None, False, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), None, t))
         return [obs]
 
-    def close(self) -> None:
-        self._stop.set()  # the worker is a daemon: a library call that never returns does not hold the exit
+    def close(self, timeout_s: float = 2.0) -> None:
+        # Join the worker: a thread still inside the library at interpreter exit aborts the process (pybind11
+        # re-acquiring the GIL during finalisation). A live system returns from waitForNextFrame within a frame.
+        self._stop.set()
+        self._thread.join(timeout_s)
 
 
 def open_source(cfg: MocapBridgeConfig, library=None):
