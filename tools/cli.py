@@ -19,6 +19,7 @@ SUBCOMMANDS = (
     "vehicle",
     "mocap_from_mavlink",
     "mocap_bridge",
+    "natnet_server",
     "fly",
     "demo",
     "record",

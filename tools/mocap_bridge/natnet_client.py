@@ -104,6 +104,9 @@ class NatNetClient:
         """Rigid-body streaming id -> name, from the newest NAT_MODELDEF."""
         self.counters = ClientCounters()
         self._bad_in_a_row = 0
+        self._bitstream: Version | None = None
+        """The version a "Bitstream" request answered: it wins over the server info's (which may not follow a
+        bitstream change)."""
         self._t_connect = 0.0
         self._t_keepalive = 0.0
         self._t_modeldef = 0.0
@@ -125,7 +128,9 @@ class NatNetClient:
         """The stream version frames are decoded with (forced, or from the server info)."""
         if self.forced_version is not None:
             return self.forced_version
-        return None if self.info is None else self.info.natnet_version
+        if self.info is None:
+            return None
+        return self._bitstream or self.info.natnet_version
 
     @property
     def multicast(self) -> bool:
@@ -197,8 +202,7 @@ class NatNetClient:
         if text.startswith("Bitstream,") and self.info is not None and self.forced_version is None:
             v = parse_version(text.split(",", 1)[1])
             check_supported(v)
-            self.info = ServerInfo(self.info.app_name, self.info.app_version, v, self.info.clock_frequency_hz,
-                                   self.info.data_port, self.info.multicast, self.info.multicast_address)
+            self._bitstream = v
 
     def _handle(self, data: bytes, t_receive_ns: int, frames: list[tuple[FrameOfData, int]]) -> None:
         self.counters.datagrams += 1
@@ -232,6 +236,7 @@ class NatNetClient:
             # frames that do not parse at the announced version: ask the server what it streams now
             self._bad_in_a_row = 0
             self.counters.resyncs += 1
+            self._bitstream = None
             self.request("Bitstream")
             self.send_connect()
 

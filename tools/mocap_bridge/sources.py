@@ -118,9 +118,11 @@ def connect_motioncapture(cfg: MocapBridgeConfig, library=None):
         except ImportError:
             raise MocapBridgeError(f"--system {cfg.system} needs the motioncapture package "
                                    "(pip install 'pvtol-offboard[mocap]')") from None
-    options = {"hostname": cfg.server}
+    # libmotioncapture's connect options (src/motioncapture.cpp): hostname for all; port (Qualisys RT);
+    # port_command and interface_ip (its multicast-only NatNet client); unknown keys are ignored
+    options = {"hostname": cfg.server, "interface_ip": cfg.interface}
     if cfg.port is not None:
-        options["port"] = str(cfg.port)
+        options["port"] = options["port_command"] = str(cfg.port)
     try:
         return library.connect(cfg.system, options)
     except RuntimeError as exc:
