@@ -77,6 +77,15 @@ def default_log_path(directory: str | Path = ".") -> Path:
     return Path(directory) / time.strftime("flight-%Y%m%dT%H%M%SZ.mcap", time.gmtime())
 
 
+def _tee_schema(topic: str) -> tuple[str, bytes]:
+    """(schema name, jsonschema bytes) of a topic, as ``open`` registers them in the file."""
+    if topic in _OBJECT_SCHEMAS:
+        name, description = _OBJECT_SCHEMAS[topic]
+        return name, encode_json({"title": name, "description": description, "type": "object",
+                                  "additionalProperties": True})
+    return POSE_SCHEMA_NAME, encode_json(POSE_SCHEMA)
+
+
 def _json_default(obj):
     if isinstance(obj, enum.Enum):
         return obj.value
@@ -123,8 +132,11 @@ class FlightLogWriter:
     """
 
     def __init__(self, path: Path, file, writer: Writer, schema_ids: dict[str, int], channel_ids: dict[str, int],
-                 queue_size: int, flush_interval_s: float) -> None:
+                 queue_size: int, flush_interval_s: float, tee=None) -> None:
         self.path = path
+        self._tee = tee
+        """``tee(topic, schema_name, schema_data, payload, log_time_ns)``: every written message mirrored (a live
+        view, ``tools.foxglove_live``), called on the writer thread; it must not raise."""
         self._file = file
         self._mcap = writer
         self._schema_ids = schema_ids
@@ -147,7 +159,7 @@ class FlightLogWriter:
     @classmethod
     def open(cls, path: str | Path, *, queue_size: int = DEFAULT_QUEUE_SIZE,
              flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S, min_free_bytes: int = DEFAULT_MIN_FREE_BYTES,
-             compression: str = "zstd") -> FlightLogWriter:
+             compression: str = "zstd", tee=None) -> FlightLogWriter:
         """Create the log at ``path`` (overwriting) and start the writer thread.
 
         Raises ``OSError`` naming the path if it cannot be created or written, or if its file system has less
@@ -193,7 +205,7 @@ class FlightLogWriter:
                 raise
             raise OSError(exc.errno, f"cannot write flight log {str(path)!r}: {exc.strerror or exc}", str(path)) \
                 from None
-        return cls(path, f, writer, schema_ids, channel_ids, queue_size, flush_interval_s)
+        return cls(path, f, writer, schema_ids, channel_ids, queue_size, flush_interval_s, tee)
 
     def __enter__(self) -> FlightLogWriter:
         return self
@@ -258,9 +270,13 @@ class FlightLogWriter:
         topic, payload, log_time, publish_time, seq = item
         if topic.startswith("/mocap/"):
             payload = pose_to_json(*payload)
+        data = encode_json(payload)
         self._mcap.add_message(channel_id=self._channel(topic), log_time=log_time, publish_time=publish_time,
-                               data=encode_json(payload), sequence=seq)
+                               data=data, sequence=seq)
         self.written += 1
+        if self._tee is not None:
+            name, schema = _tee_schema(topic)
+            self._tee(topic, name, schema, data, log_time)
 
     def _run(self) -> None:
         interval = self._flush_interval_s

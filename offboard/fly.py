@@ -31,8 +31,10 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
         abort_requested: Callable[[], bool] = lambda: False, stop_requested: Callable[[], bool] = lambda: False,
         on_status: Callable[[dict], None] | None = None,
         on_ready: Callable[[], None] | None = None, max_duration_s: float | None = None,
-        zenoh_config_file: str | None = None) -> FlightResult:
-    """Fly ``cfg`` (see ``offboard.config``) and return the result; the flight log is at ``result.log_path``."""
+        zenoh_config_file: str | None = None, log_tee=None) -> FlightResult:
+    """Fly ``cfg`` (see ``offboard.config``) and return the result; the flight log is at ``result.log_path``.
+
+    ``log_tee``: mirrors every flight-log message (``FlightLogWriter`` ``tee``, e.g. ``tools.foxglove_live``)."""
     # The loop shares the GIL with the link reader, the Zenoh callback and the log writer: a short switch interval
     # bounds how long a send waits to get it back (5 ms by default, a whole tick at 250 Hz).
     sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
@@ -43,7 +45,7 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
     connect = cfg.zenoh.connect or (() if cfg.zenoh.listen else DEFAULT_CONNECT)
     with contextlib.ExitStack() as stack:
         log = FlightLogWriter.open(path, queue_size=cfg.log.queue_size, flush_interval_s=cfg.log.flush_interval_s,
-                                   min_free_bytes=int(cfg.log.min_free_mb * 1024 * 1024))
+                                   min_free_bytes=int(cfg.log.min_free_mb * 1024 * 1024), tee=log_tee)
         stack.callback(log.close)
         cfg_dict = config_to_dict(cfg)
         cfg_dict["mission_repr"] = repr(mission)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import select
 import signal
@@ -35,6 +36,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--mission", help="'paper' (default), a t,x,z CSV trajectory or a mission TOML")
     p.add_argument("--rate", type=float, metavar="HZ", help="loop rate (default 250)")
     p.add_argument("--log", metavar="FILE", help="flight log (MCAP); default flight-<UTC time>.mcap")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="serve the flight log live to Foxglove (ws://127.0.0.1:PORT, default 8765) with a 3D scene")
     p.add_argument("--lockstep", action="store_true", help="advance with the simulated vehicle's clock")
     p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (flags override it)")
     p.add_argument("--autopilot", choices=("auto", "px4", "ardupilot"), help="flavour (default: from heartbeat)")
@@ -214,13 +217,25 @@ def handler(args: argparse.Namespace) -> int:
     from offboard.fly import run
 
     cfg = build_config(args)
+    live = None
+    if args.foxglove is not None:
+        try:
+            from tools.foxglove_live import LiveView
+
+            live = LiveView(args.foxglove, psi_line_rad=math.radians(cfg.psi_line_deg))
+        except Exception as exc:  # noqa: BLE001 - the server's own error types (port in use, ...)
+            print(f"pvtol fly: --foxglove {args.foxglove}: {exc}", file=sys.stderr)
+            return 2
+        print(f"foxglove: ws://127.0.0.1:{live.port}", file=sys.stderr)
     abort, stop = AbortFlag(), StopFlag()
     old = {sig: signal.signal(sig, stop.trigger) for sig in (signal.SIGINT, signal.SIGTERM)}
     abort.watch_keys()
     try:
         result = run(cfg, log_path=args.log, abort_requested=abort, stop_requested=stop, on_status=status_printer(),
-                     zenoh_config_file=args.zenoh_config)
+                     zenoh_config_file=args.zenoh_config, log_tee=None if live is None else live.tee)
     finally:
+        if live is not None:
+            live.close()
         abort.close()
         for sig, h in old.items():
             signal.signal(sig, h)
