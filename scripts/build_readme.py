@@ -10,8 +10,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 ORDER = ("00-intro", "20-results", "30-vehicle", "35-mocap", "40-offboard", "42-live-view", "45-real-autopilots",
-         "50-logs",
-         "70-reliability", "75-faults", "60-development")
+         "50-logs", "70-reliability", "75-faults", "60-development")
 CONTENTS = """Contents: [Results of the paper's scenario](#results-the-papers-simulation-scenario) ·
 [Simulated vehicle](#simulated-vehicle-pvtol-vehicle) · [Mocap over Zenoh](#mocap-over-zenoh) ·
 [Flying](#flying-pvtol-demo-and-pvtol-fly) · [Real autopilots](#real-autopilots-arducopter-and-px4-sitl) ·
