@@ -109,7 +109,8 @@ class NatNetServer:
         self._held: bytes | None = None
         self._lock = threading.Lock()
         self._clients: dict[tuple[str, int], float] = {}
-        self.counters = {"commands": 0, "connects": 0, "frames": 0, "sent": 0, "lost": 0, "bad_commands": 0}
+        self.counters = {"commands": 0, "connects": 0, "model_definitions": 0, "frames": 0, "sent": 0, "lost": 0,
+                         "bad_commands": 0}
         self._cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -172,6 +173,7 @@ class NatNetServer:
         if message_id == NAT_KEEPALIVE:
             return None
         if message_id == NAT_REQUEST_MODELDEF:
+            self.counters["model_definitions"] += 1
             return encode_model_definitions(self.bodies, self.version)
         if message_id == NAT_ECHOREQUEST:
             (stamp,) = struct.unpack_from("<Q", bytes(payload).ljust(8, b"\0"))

@@ -47,7 +47,7 @@ def test_loopback_flight_through_natnet_emulator_and_bridge(fly, monkeypatch, mu
         cfg = MocapBridgeConfig(server="127.0.0.1", port=natnet_port, interface="127.0.0.1",
                                 bodies=(BodySpec.parse("pvtol"),), stamp="server",
                                 zenoh_listen=(kw["zenoh_endpoint"],), timeout_s=60.0, status_s=0.0,
-                                wait_subscriber_s=30.0)
+                                wait_subscriber_s=30.0, block_on_congestion=True)
         b = BridgeThread(cfg)
         b.thread.start()
         bridges.append(b)

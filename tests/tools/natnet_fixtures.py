@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import socket
 import struct
 import threading
 import time
@@ -10,6 +12,7 @@ import zenoh
 
 from interfaces.frames import MocapFrame
 from interfaces.pose_wire import PoseSample, decode_pose, pose_key
+from interfaces.zenoh_session import open_session
 from tests.tools.mocap_fixtures import truth
 from tools.mocap_bridge.config import MocapBridgeConfig, MocapBridgeError
 from tools.mocap_bridge.run import run
@@ -46,6 +49,34 @@ class BridgeThread:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+@contextlib.contextmanager
+def session_to(endpoint: str, timeout_s: float = 15.0):
+    """A Zenoh session connected to a bridge's endpoint once it listens (a peer that finds nobody retries only
+    later, which a loaded machine turns into lost samples)."""
+    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            socket.create_connection((host, int(port)), timeout=0.5).close()
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise AssertionError(f"nothing listens on {endpoint}") from None
+            time.sleep(0.02)
+    with open_session(connect=[endpoint]) as session:
+        yield session
+
+
+def wait_ready(server, timeout_s: float = 10.0) -> None:
+    """The bridge connected and asked the data descriptions (then it can name the bodies)."""
+    assert server.wait_for_client(timeout_s)
+    deadline = time.monotonic() + timeout_s
+    while server.counters["model_definitions"] == 0:
+        assert time.monotonic() < deadline, "the bridge never asked the data descriptions"
+        time.sleep(0.01)
+    time.sleep(0.3)  # the answer is read at the bridge's next poll
 
 
 class Collector:

@@ -19,10 +19,9 @@ import numpy as np
 import pytest
 
 from interfaces.frames import MocapFrame
-from interfaces.zenoh_session import open_session
 from tests.conftest import free_udp_port
 from tests.tools.mocap_fixtures import truth
-from tests.tools.natnet_fixtures import BridgeThread, Collector, write_log
+from tests.tools.natnet_fixtures import BridgeThread, Collector, session_to, write_log
 from tools.mocap_bridge.config import BodySpec, MocapBridgeConfig
 
 
@@ -61,7 +60,7 @@ def test_vicon_through_the_library_maps_z_up_and_reports_missing_bodies_untracke
     cfg = MocapBridgeConfig(system="vicon", server="10.0.0.5", bodies=(BodySpec.parse("cf1=quad"),
                                                                           BodySpec.parse("cf2")),
                             zenoh_listen=(zenoh_endpoint,), status_s=0.2, wait_subscriber_s=5.0)
-    with open_session(connect=[zenoh_endpoint]) as session, BridgeThread(cfg, library=lib) as bridge:
+    with BridgeThread(cfg, library=lib) as bridge, session_to(zenoh_endpoint) as session:
         collector = Collector(session, ["quad", "cf2"])
         assert collector.wait_for("quad", 60) and collector.wait_for("cf2", 60)
         quad = list(collector.samples["quad"])
@@ -114,7 +113,7 @@ def test_libmotioncapture_natnet_backend_reads_the_emulator(tmp_path, zenoh_endp
         cfg = MocapBridgeConfig(system="optitrack", server="127.0.0.1", port=port, interface="127.0.0.1",
                                 bodies=(BodySpec.parse("quad"),), zenoh_listen=(zenoh_endpoint,),
                                 timeout_s=10.0, wait_subscriber_s=5.0)
-        with open_session(connect=[zenoh_endpoint]) as session, BridgeThread(cfg) as bridge:
+        with BridgeThread(cfg) as bridge, session_to(zenoh_endpoint) as session:
             collector = Collector(session, ["quad"])
             ok = collector.wait_for("quad", 50, timeout_s=15.0)
             samples = list(collector.samples["quad"])

@@ -13,11 +13,10 @@ import pytest
 from interfaces.frames import MocapFrame
 from interfaces.natnet.frame import FrameOfData, RigidBodyData
 from interfaces.natnet.messages import RigidBodyDescription
-from interfaces.zenoh_session import open_session
 from offboard.mocap_input import MocapInput
 from sim_bridge.natnet_server import NatNetServer
 from tests.conftest import free_tcp_port, free_udp_port
-from tests.tools.natnet_fixtures import BridgeThread, Collector, expected_pose, write_log
+from tests.tools.natnet_fixtures import BridgeThread, Collector, expected_pose, session_to, wait_ready, write_log
 from tools.mocap_bridge.config import BodySpec, MocapBridgeConfig
 from tools.natnet_play import play, serve_log
 
@@ -26,8 +25,10 @@ MOTIVE_NAMES = {"body2": "Rigid Body 2"}
 
 
 def _cfg(server: NatNetServer, endpoint: str, **kw) -> MocapBridgeConfig:
+    # block: these tests count every sample (a loaded machine would otherwise drop some in Zenoh's queue)
     options = dict(server="127.0.0.1", port=server.command_port, interface="127.0.0.1",
-                   zenoh_listen=(endpoint,), timeout_s=5.0, status_s=0.2, wait_subscriber_s=5.0)
+                   zenoh_listen=(endpoint,), timeout_s=5.0, status_s=0.2, wait_subscriber_s=5.0,
+                   block_on_congestion=True)
     options.update(kw)
     return MocapBridgeConfig(**options)
 
@@ -40,13 +41,15 @@ def test_log_through_emulator_and_bridge_bit_for_bit(tmp_path, zenoh_endpoint, v
     server, recs = serve_log(tmp_path / "log.mcap", MOTIVE_NAMES, version=v, multicast=multicast, clock_frequency_hz=NS)
     specs = (BodySpec.parse("quad"), BodySpec.parse("Rigid Body 2=load"))  # "ghost" is not selected
     cfg = _cfg(server, zenoh_endpoint, bodies=specs, stamp="server")
-    with server, open_session(connect=[zenoh_endpoint]) as session, BridgeThread(cfg) as bridge:
+    with server, BridgeThread(cfg) as bridge, session_to(zenoh_endpoint) as session:
         collector = Collector(session, ["quad", "load", "ghost"])
         mocap = MocapInput(session, "quad")
-        assert server.wait_for_client(5.0)
-        time.sleep(0.3)  # the server info and data descriptions reach the bridge
+        wait_ready(server)
         play(recs, server, speed=4.0, stamps="log")
-        assert collector.wait_for("quad", 120) and collector.wait_for("load", 120)
+        ok = collector.wait_for("quad", 120) and collector.wait_for("load", 120)
+        assert ok, ({k: len(v) for k, v in collector.samples.items()},
+                    {k: v for k, v in server.counters.items() if k in ("frames", "sent", "lost")}, bridge.result,
+                    bridge.status[-2:])
         frame = MocapFrame("yup")
         t_pub = {r.t_capture_ns: r.t_publish_ns for r in records if r.body == "quad"}
         for body, name in (("quad", "quad"), ("body2", "load")):
@@ -89,11 +92,10 @@ def _stream(server: NatNetServer, frames, period_s: float = 0.002) -> None:
 
 def test_packet_loss_leaves_gaps_in_seq(zenoh_endpoint):
     with NatNetServer([RigidBodyDescription("quad", 1)], loss=0.2, seed=3, clock_frequency_hz=NS) as server, \
-            open_session(connect=[zenoh_endpoint]) as session, \
-            BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("quad"),), stamp="server")) as bridge:
+            BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("quad"),), stamp="server")) as bridge, \
+            session_to(zenoh_endpoint) as session:
         collector = Collector(session, ["quad"])
-        assert server.wait_for_client(5.0)
-        time.sleep(0.3)
+        wait_ready(server)
         _stream(server, _frames(server, 300, t0_ns=NS))
         sent = 300 - server.counters["lost"]
         assert collector.wait_for("quad", sent)
@@ -108,12 +110,11 @@ def test_packet_loss_leaves_gaps_in_seq(zenoh_endpoint):
 
 def test_reordered_frames_are_dropped_as_late(zenoh_endpoint):
     with NatNetServer([RigidBodyDescription("quad", 1)], reorder=True, clock_frequency_hz=NS) as server, \
-            open_session(connect=[zenoh_endpoint]) as session, \
-            BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("quad"),), stamp="server")) as bridge:
+            BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("quad"),), stamp="server")) as bridge, \
+            session_to(zenoh_endpoint) as session:
         collector = Collector(session, ["quad"])
         mocap = MocapInput(session, "quad")
-        assert server.wait_for_client(5.0)
-        time.sleep(0.3)
+        wait_ready(server)
         _stream(server, _frames(server, 100, t0_ns=NS))
         assert collector.wait_for("quad", 50)
         time.sleep(0.2)
@@ -132,12 +133,11 @@ def test_server_restart_is_followed_and_seq_goes_on(zenoh_endpoint):
     port = free_udp_port()
     bodies = [RigidBodyDescription("quad", 1)]
     server = NatNetServer(bodies, command_port=port, clock_frequency_hz=NS)
-    with open_session(connect=[zenoh_endpoint]) as session, \
-            BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("quad"),), stamp="server")) as bridge:
+    with BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("quad"),), stamp="server")) as bridge, \
+            session_to(zenoh_endpoint) as session:
         collector = Collector(session, ["quad"])
         mocap = MocapInput(session, "quad")
-        assert server.wait_for_client(5.0)
-        time.sleep(0.3)
+        wait_ready(server)
         _stream(server, _frames(server, 200, first=5000, t0_ns=NS))
         assert collector.wait_for("quad", 200)
         server.close()  # Motive quits
@@ -161,11 +161,11 @@ def test_a_stream_that_does_not_decode_is_followed_through_the_bitstream_request
     # the server info says 4.1 but the frames are 3.1 (another client switched the bitstream): frames fail to
     # decode, the client asks "Bitstream" (the SDK's refresh_configuration) and follows the answer
     with NatNetServer([RigidBodyDescription("quad", 1)], version=(3, 1, 0, 0), announce_version=(4, 1, 0, 0),
-                      clock_frequency_hz=NS) as server, open_session(connect=[zenoh_endpoint]) as session, \
-            BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("quad"),), stamp="server")) as bridge:
+                      clock_frequency_hz=NS) as server, \
+            BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("quad"),), stamp="server")) as bridge, \
+            session_to(zenoh_endpoint) as session:
         collector = Collector(session, ["quad"])
-        assert server.wait_for_client(5.0)
-        time.sleep(0.3)
+        wait_ready(server)
         _stream(server, _frames(server, 200, t0_ns=NS))
         assert collector.wait_for("quad", 150)
         collector.close()
@@ -201,8 +201,8 @@ def test_all_bodies_under_sanitised_names_and_by_streaming_id(tmp_path, zenoh_en
     # the bridge first: without --body it cannot wait for subscribers, so the collector connects to a listening
     # bridge (a peer that connects to nobody retries only later)
     with server, BridgeThread(_cfg(server, zenoh_endpoint, wait_subscriber_s=0.0)) as bridge:
-        assert server.wait_for_client(5.0)
-        with open_session(connect=[zenoh_endpoint]) as session:
+        wait_ready(server)
+        with session_to(zenoh_endpoint) as session:
             collector = Collector(session, ["quad", "Rigid_Body_2", "ghost"])
             time.sleep(0.5)
             play(recs, server, speed=4.0, stamps="now")
@@ -212,13 +212,12 @@ def test_all_bodies_under_sanitised_names_and_by_streaming_id(tmp_path, zenoh_en
     assert set(bridge.result["bodies"]) == {"quad", "Rigid_Body_2", "ghost"}
     # by streaming id, whatever the name (ids follow the log's body order)
     server, recs = serve_log(tmp_path / "log.mcap", clock_frequency_hz=NS)
-    with server, open_session(connect=[zenoh_endpoint]) as session:
+    with server, BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("#3=third"),))), \
+            session_to(zenoh_endpoint) as session:
         collector = Collector(session, ["third"])
-        with BridgeThread(_cfg(server, zenoh_endpoint, bodies=(BodySpec.parse("#3=third"),))):
-            assert server.wait_for_client(5.0)
-            time.sleep(0.3)
-            play(recs[:30], server, speed=0.0, stamps="now")
-            assert collector.wait_for("third", 10)
+        wait_ready(server)
+        play(recs[:30], server, speed=0.0, stamps="now")
+        assert collector.wait_for("third", 10)
         got = collector.samples["third"][0]
         collector.close()
     ghost = next(r for r in recs if r.body == "ghost")

@@ -7,11 +7,10 @@ import time
 
 import pytest
 
-from interfaces.zenoh_session import open_session
 from offboard.mocap_input import MocapInput
 from sim_bridge.config import MocapConfig
 from tests.conftest import free_tcp_port, free_udp_port
-from tests.tools.natnet_fixtures import BridgeThread
+from tests.tools.natnet_fixtures import BridgeThread, session_to
 from tests.vehicle.helpers import start_vehicle, vehicle_config
 from tools.mocap_bridge.config import BodySpec, MocapBridgeConfig
 
@@ -40,8 +39,8 @@ def test_realtime_vehicle_through_natnet_and_the_bridge():
     try:
         bridge_cfg = MocapBridgeConfig(port=port, interface="127.0.0.1", bodies=(BodySpec.parse("pvtol"),),
                                        zenoh_listen=(endpoint,), status_s=0.0, wait_subscriber_s=5.0)
-        with open_session(connect=[endpoint]) as session, MocapInput(session, "pvtol") as mocap, \
-                BridgeThread(bridge_cfg) as bridge:
+        with BridgeThread(bridge_cfg) as bridge, session_to(endpoint) as session, \
+                MocapInput(session, "pvtol") as mocap:
             time.sleep(2.0)
             n0 = mocap.accepted
             time.sleep(1.0)

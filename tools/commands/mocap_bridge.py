@@ -56,6 +56,8 @@ def add_parser(subparsers) -> None:
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
     p.add_argument("--wait-subscriber", type=float, default=0.0, metavar="S",
                    help="wait up to S seconds for a subscriber of every --body before streaming")
+    p.add_argument("--block-on-congestion", action="store_true",
+                   help="a full Zenoh queue blocks instead of dropping the sample (lockstep runs)")
     p.add_argument("--json", action="store_true", help="print the final counters as JSON")
     p.set_defaults(func=handler)
 
@@ -72,7 +74,7 @@ def _config(args: argparse.Namespace):
         yaw_offset_rad=math.radians(args.yaw_offset), stamp=args.stamp,
         zenoh_listen=tuple(args.zenoh_listen), zenoh_connect=tuple(args.zenoh_connect),
         zenoh_config=args.zenoh_config, timeout_s=args.timeout, status_s=args.status, duration_s=args.duration,
-        wait_subscriber_s=args.wait_subscriber,
+        wait_subscriber_s=args.wait_subscriber, block_on_congestion=args.block_on_congestion,
     )
 
 

@@ -90,6 +90,8 @@ class MocapBridgeConfig:
     duration_s: float | None = None
     wait_subscriber_s: float = 0.0
     """Before the first frame, wait up to this long for a subscriber of every named output body."""
+    block_on_congestion: bool = False
+    """A full Zenoh queue blocks the bridge instead of dropping the sample (lockstep: every pose is waited for)."""
     reorder_window: int = 10
     """A frame up to this many frame numbers older than the newest is a late (reordered) one and dropped; further
     back, the server restarted and the seq continues from where it was."""

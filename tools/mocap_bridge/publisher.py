@@ -3,7 +3,8 @@
 Selection: with ``--body`` options only the named bodies are published (under their output names), and a named body
 absent from a frame is published untracked (the loop then knows the body is lost, not the network); without, every
 body the mocap streams is published under ``config.output_name`` of its name (NatNet bodies not yet named by a
-NAT_MODELDEF are held back, counted in ``unnamed``).
+NAT_MODELDEF are held back, counted in ``unnamed``; so is a whole frame while a ``--body NAME`` cannot be told
+from the others yet).
 
 Seq: a source with frame numbers (NatNet) gives seq = frame number + offset, so a lost frame leaves a gap and the
 lockstep vehicle's ``lk_pose_seq`` (its frame number) is the seq the loop waits for. A frame not newer than the
@@ -41,8 +42,12 @@ class PosePublisher:
     """One Zenoh publisher per output body (the session is the caller's). ``publish(observations)`` per frame."""
 
     def __init__(self, session: zenoh.Session, frame: MocapFrame, bodies: tuple[BodySpec, ...] = (), *,
-                 reorder_window: int = 10, clock_ns: Callable[[], int] = time.time_ns) -> None:
+                 reorder_window: int = 10, clock_ns: Callable[[], int] = time.time_ns,
+                 block_on_congestion: bool = False) -> None:
+        """``block_on_congestion``: a full Zenoh transmission queue blocks instead of dropping the sample (as
+        ``MocapEmulator``'s option: for lockstep, where every pose is waited for; live, a fresh pose matters more)."""
         self._session = session
+        self._congestion = zenoh.CongestionControl.BLOCK if block_on_congestion else zenoh.CongestionControl.DROP
         self.frame = frame
         self.specs = bodies
         self.reorder_window = reorder_window
@@ -55,7 +60,7 @@ class PosePublisher:
     def _body(self, name: str) -> _Body:
         b = self.bodies.get(name)
         if b is None:
-            pub = self._session.declare_publisher(pose_key(name), express=True)
+            pub = self._session.declare_publisher(pose_key(name), express=True, congestion_control=self._congestion)
             b = self.bodies[name] = _Body(name, pub, BodyStats())
         return b
 
@@ -68,6 +73,9 @@ class PosePublisher:
                     continue
                 out.append((output_name(o.name), o))
             return out
+        if any(spec.source_name is not None for spec in self.specs) and any(not o.name for o in observations):
+            self.unnamed += 1  # bodies not named yet (NatNet: before the data descriptions): which is which?
+            return []
         routed = []
         for spec in self.specs:
             match = next((o for o in observations

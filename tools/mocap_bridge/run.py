@@ -47,7 +47,8 @@ def run(cfg: MocapBridgeConfig, *, session: zenoh.Session | None = None, stop: t
     publisher = None
     try:
         frame = system_frame(cfg.system, cfg.up, cfg.yaw_offset_rad)
-        publisher = PosePublisher(session, frame, cfg.bodies, reorder_window=cfg.reorder_window)
+        publisher = PosePublisher(session, frame, cfg.bodies, reorder_window=cfg.reorder_window,
+                                  block_on_congestion=cfg.block_on_congestion)
         if cfg.wait_subscriber_s > 0:
             _wait_subscribers(publisher, cfg.wait_subscriber_s)
         source = open_source(cfg, library)
