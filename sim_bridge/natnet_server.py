@@ -279,18 +279,22 @@ def rigid_body_from_ned(body_id: int, frame: MocapFrame, position_ned: Vec3, q_f
     return RigidBodyData(body_id, p, (q[1], q[2], q[3], q[0]), 0.0, RB_TRACKING_VALID)
 
 
+def stamped_frame(server: NatNetServer, frame_number: int, bodies: tuple[RigidBodyData, ...], t_capture_ns: int,
+                  t_publish_ns: int) -> FrameOfData:
+    """A frame captured (camera mid-exposure) at ``t_capture_ns`` and transmitted at ``t_publish_ns``, on the
+    server's host clock (all of Motive's latency is counted as software latency: data received = mid-exposure)."""
+    mid = server.ticks(t_capture_ns)
+    return FrameOfData(frame_number, bodies, timestamp_s=t_capture_ns * 1e-9, mid_exposure_ticks=mid,
+                       data_received_ticks=mid, transmit_ticks=server.ticks(t_publish_ns))
+
+
 def frame_of_samples(server: NatNetServer, frame_number: int, bodies: Iterable[tuple[int, PoseSample]],
                      frame: MocapFrame) -> FrameOfData:
     """One frame holding each (streaming id, sample); stamps from the first sample (one capture per frame)."""
-    rbs = []
-    t_cap = t_pub = None
-    for body_id, s in bodies:
-        rbs.append(rigid_body_from_ned(body_id, frame, s.position_ned, s.q_frd_ned, s.tracked))
-        if t_cap is None:
-            t_cap, t_pub = s.t_capture_ns, s.t_publish_ns
-    mid = server.ticks(t_cap or 0)
-    return FrameOfData(frame_number, tuple(rbs), timestamp_s=(t_cap or 0) * 1e-9, mid_exposure_ticks=mid,
-                       data_received_ticks=mid, transmit_ticks=server.ticks(t_pub or 0))
+    pairs = list(bodies)
+    rbs = tuple(rigid_body_from_ned(i, frame, s.position_ned, s.q_frd_ned, s.tracked) for i, s in pairs)
+    first = pairs[0][1]
+    return stamped_frame(server, frame_number, rbs, first.t_capture_ns, first.t_publish_ns)
 
 
 class NatNetMocapEmulator:

@@ -22,7 +22,7 @@ from pathlib import Path
 from interfaces.frames import MocapFrame
 from interfaces.natnet.frame import FrameOfData
 from interfaces.natnet.messages import RigidBodyDescription
-from sim_bridge.natnet_server import NatNetServer, rigid_body_from_ned
+from sim_bridge.natnet_server import NatNetServer, rigid_body_from_ned, stamped_frame
 from tools.mocap_log import MocapRecord, read_mocap_log
 
 STAMPS = ("log", "now")
@@ -62,9 +62,7 @@ def build_frame(server: NatNetServer, frame_number: int, group: list[MocapRecord
     t_cap, t_pub = group[0].t_capture_ns, group[0].t_publish_ns
     if t_now_ns is not None:
         t_cap, t_pub = t_now_ns - (t_pub - t_cap), t_now_ns
-    mid = server.ticks(t_cap)
-    return FrameOfData(frame_number, rbs, timestamp_s=t_cap * 1e-9, mid_exposure_ticks=mid,
-                       data_received_ticks=mid, transmit_ticks=server.ticks(t_pub))
+    return stamped_frame(server, frame_number, rbs, t_cap, t_pub)
 
 
 def play(records: list[MocapRecord], server: NatNetServer, *, frame: MocapFrame | None = None, speed: float = 1.0,

@@ -229,21 +229,25 @@ def test_cli_bridge_and_server_processes(tmp_path):
     port = free_udp_port()
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     server = subprocess.Popen([sys.executable, "-m", "tools.cli", "natnet-server", str(tmp_path / "log.mcap"),
-                               "--port", str(port), "--loop", "--speed", "2"], stdout=subprocess.PIPE, text=True)
+                               "--port", str(port), "--loop", "--speed", "2", "--wait-client", "120"],
+                              stdout=subprocess.PIPE, text=True)
     try:
         assert "NatNet 4.1 unicast" in server.stdout.readline()
         bridge = subprocess.Popen([sys.executable, "-m", "tools.cli", "mocap-bridge", "--port", str(port),
                                    "--body", "quad", "--zenoh-listen", endpoint, "--status", "0.5", "--json"],
                                   stdout=subprocess.PIPE, text=True)
-        assert bridge.stdout.readline().startswith("mocap-bridge ")  # streaming (the first status line)
-        time.sleep(1.5)
+        for _ in range(240):  # status lines every 0.5 s until poses flow (a loaded machine starts slowly)
+            line = bridge.stdout.readline()
+            if "% tracked" in line and " 0.0 Hz" not in line:
+                break
+        time.sleep(1.0)
         bridge.send_signal(signal.SIGTERM)  # ends like Ctrl-C: counters printed, exit 0
         out, _ = bridge.communicate(timeout=10)
     finally:
         server.send_signal(signal.SIGTERM)
         server.wait(10)
     assert bridge.returncode == 0, out
-    lines = out.strip().splitlines()
-    assert any(line.startswith("mocap-bridge Motive 3.1.0.0, NatNet 4.1, unicast: quad") for line in lines)
+    lines = [line, *out.strip().splitlines()]
+    assert line.startswith("mocap-bridge Motive 3.1.0.0, NatNet 4.1, unicast: quad")
     stats = json.loads(lines[-1])
     assert stats["bodies"]["quad"]["published"] > 100 and stats["bodies"]["quad"]["untracked"] > 0
