@@ -18,6 +18,8 @@ SUBCOMMANDS = (
     "bench",
     "vehicle",
     "mocap_from_mavlink",
+    "mocap_bridge",
+    "natnet_server",
     "fly",
     "demo",
     "record",
