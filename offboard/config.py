@@ -31,7 +31,8 @@ Sections and the module that owns each concept: ``estimator`` (``offboard.estima
 (``offboard.missions.MissionConfig``), ``sequence`` (``offboard.flight_state.FsmConfig``), ``landing``
 (``offboard.landing.LandingConfig``), ``assist`` (``offboard.assist.AssistConfig``: what makes the paper's laws
 fly a real quad; ``enabled = false`` is a paper-exact run), ``log``
-(``offboard.flight_log``), ``mavlink`` and ``zenoh`` (the links).
+(``offboard.flight_log``), ``mavlink`` and ``zenoh`` (the links), ``loop`` (``offboard.trigger.LoopConfig``: what
+starts a real-time tick).
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ from offboard.flight_state import FsmConfig
 from offboard.landing import LandingConfig
 from offboard.longitudinal import LateralGains
 from offboard.missions import MissionConfig
+from offboard.trigger import LoopConfig
 
 FLAVOURS = ("auto", "px4", "ardupilot")
 POSE_FORMATS = ("native", "ros2")
@@ -268,6 +270,7 @@ class OffboardConfig:
     landing: LandingConfig = field(default_factory=LandingConfig)
     assist: AssistConfig = field(default_factory=AssistConfig)
     log: LogConfig = field(default_factory=LogConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
 
     def __post_init__(self) -> None:
         _number("rate_hz", self.rate_hz, lo=1, hi=2000)

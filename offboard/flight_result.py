@@ -27,6 +27,9 @@ class LoopStats:
     reaction_ms: list[float] = field(default_factory=list)
     """Per new pose: arrival -> the first setpoint computed from it leaving the socket (waiting for the next tick
     plus the tick's own time)."""
+    pose_latency_ms: list[float] = field(default_factory=list)
+    """Real time, per new pose: capture -> the first setpoint computed from it leaving the socket (transport +
+    reaction: what a new measurement waits before it reaches the autopilot)."""
 
 
 @dataclass

@@ -22,7 +22,7 @@ from offboard.loop import OffboardLoop
 from offboard.mavlink_link import MavlinkLink
 from offboard.missions import Mission, build_mission
 from offboard.mocap_input import MocapInput
-from offboard.ticker import LockstepTicker, RealtimeTicker
+from offboard.trigger import make_ticker
 
 SWITCH_INTERVAL_S = 0.0005
 
@@ -56,10 +56,7 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
             m.connstr, source_system=m.system_id, source_component=m.component_id, target_system=m.target_system,
             target_component=m.target_component, flavour=m.flavour, signing_key=key,
             require_signing=m.require_signing))
-        if cfg.lockstep:
-            ticker = LockstepTicker(link, mocap, cfg.dt_min_s, cfg.dt_max_s, resend_s=cfg.lockstep_resend_s)
-        else:
-            ticker = RealtimeTicker(cfg.rate_hz, cfg.dt_min_s, cfg.dt_max_s)
+        ticker = make_ticker(cfg, link, mocap)
         loop = OffboardLoop(cfg, link=link, mocap=mocap, ticker=ticker, mission=mission, log=log,
                             abort_requested=abort_requested, stop_requested=stop_requested, on_status=on_status,
                             max_duration_s=max_duration_s)

@@ -32,6 +32,7 @@ from offboard.failsafe import (
 from offboard.flight_result import FlightResult, LoopStats, MissionTrace
 from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine, flight_outcome
 from offboard.landing import GroundReference, TouchdownDetector, disarm_step, spool_down_setpoint
+from offboard.loop_counters import loop_counters
 from offboard.missions import Mission, land_profile, takeoff_profile
 from offboard.request_edges import RequestEdges
 from offboard.setpoint import AttitudeSetpoint
@@ -53,9 +54,9 @@ _AIRBORNE = frozenset({S.TAKEOFF, S.MISSION, S.LAND})
 
 class OffboardLoop:
     """One flight. ``link``: ``offboard.mavlink_link.MavlinkLink``; ``mocap``: ``offboard.mocap_input.MocapInput``;
-    ``ticker``: ``RealtimeTicker`` or ``LockstepTicker``; ``log``: ``FlightLogWriter`` or ``None``;
-    ``wire_clock_ns``: the clock of pose capture stamps (``time.time_ns`` for real mocap; in lockstep the loop uses
-    the vehicle's sim time instead)."""
+    ``ticker``: ``RealtimeTicker``, ``offboard.trigger.PoseTicker`` or ``LockstepTicker``; ``log``:
+    ``FlightLogWriter`` or ``None``; ``wire_clock_ns``: the clock of pose capture stamps (``time.time_ns`` for real
+    mocap; in lockstep the loop uses the vehicle's sim time instead)."""
 
     def __init__(self, cfg: OffboardConfig, *, link, mocap, ticker, mission: Mission, log=None,
                  wire_clock_ns: Callable[[], int] = time.time_ns, abort_requested: Callable[[], bool] = lambda: False,
@@ -172,22 +173,7 @@ class OffboardLoop:
     _last_armed = False
 
     def _counters(self) -> dict:
-        c = {"mocap_rejects": dict(self.mocap.rejects), "thrust_clamps": self.stats.thrust_clamps,
-             "nonfinite_commands": self.stats.nonfinite_commands, "law_errors": self.stats.law_errors,
-             "send_errors": self.stats.send_errors}
-        c["vehicle_reboots"] = self._vehicle_reboots
-        for name in ("timeouts", "pose_waits_failed", "resends", "reboots"):
-            if hasattr(self.ticker, name):
-                c[f"lockstep_{name}"] = getattr(self.ticker, name)
-        if self.log is not None:
-            c["log_dropped"] = self.log.dropped
-            if self.log.error is not None:  # the writer stopped (disk full in flight); the loop kept flying
-                c["log_error"] = f"{type(self.log.error).__name__}: {self.log.error}"
-        if self.vision is not None:
-            v = self.vision
-            c["vision_forward"] = {"message": v.message, "sent": v.sent, "skipped_rate": v.skipped_rate,
-                                   "send_errors": v.send_errors}
-        return c
+        return loop_counters(self.stats, self.mocap, self.ticker, self.log, self.vision, self._vehicle_reboots)
 
     def _measure_stream(self, spec):
         return self.link.message_rate(spec.msg_id)
@@ -268,6 +254,7 @@ class OffboardLoop:
             self.stats.latency_ms.append(latency_ms)
             if self._new_pose_rx_ns is not None and not self.lockstep:
                 self.stats.reaction_ms.append((sent_ns - self._new_pose_rx_ns) * 1e-6)
+                self.stats.pose_latency_ms.append(latency_ms)
         self._new_pose_rx_ns = None
         if not self.lockstep and tick.index > 0:
             self.stats.jitter_ms.append(tick.late_s * 1e3)

@@ -70,7 +70,7 @@ class RealtimeTicker:
         dt_raw = self.period if self._t_prev is None else now - self._t_prev
         self._t_prev = now
         self.index += 1
-        return Tick(self.index, now, _clamp(dt_raw, self.dt_min, self.dt_max), dt_raw, late)
+        return Tick(self.index, now, clamp(dt_raw, self.dt_min, self.dt_max), dt_raw, late)
 
 
 REBOOT_BACKSTEP_MS = 1000
@@ -147,7 +147,7 @@ class LockstepTicker:
             dt_raw = self.dt_min if self._t_prev is not None else 0.004
         self._t_prev = t
         self.index += 1
-        return Tick(self.index, t, _clamp(dt_raw, self.dt_min, self.dt_max), dt_raw, 0.0, att.time_boot_ms, att)
+        return Tick(self.index, t, clamp(dt_raw, self.dt_min, self.dt_max), dt_raw, 0.0, att.time_boot_ms, att)
 
     def _vehicle_rebooted(self) -> bool:
         """True (once per reboot) when the vehicle's newest ATTITUDE is far older than the last tick's: from now on
@@ -164,5 +164,5 @@ class LockstepTicker:
         return True
 
 
-def _clamp(v: float, lo: float, hi: float) -> float:
+def clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v

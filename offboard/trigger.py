@@ -1,0 +1,100 @@
+"""What starts a real-time tick: each new pose (``trigger = "pose"``), or a fixed-rate timer (``"timer"``).
+
+A fixed-rate ticker samples an unsynchronised mocap stream: each setpoint uses a pose that has waited up to a whole
+tick for it (at 250 Hz against 120 Hz mocap, half the capture -> setpoint latency). The pose trigger runs the tick
+the moment a new pose arrives (the loop reads the newest ATTITUDE as always), so the setpoint leaves at once.
+Between poses the autopilot is kept fed: when no pose has come one loop period (``1 / rate_hz``) after the last
+tick, a timer tick runs as the fixed-rate ticker's would (the estimator predicts the pose forward to now), so the
+setpoint stream never falls below ``rate_hz``. A pose stream that stops leaves exactly the fixed-rate ticker, and
+the stale-mocap failsafe judges it as before. Each tick's ``dt`` is the measured time since the previous one.
+
+Lockstep runs are driven by the vehicle's sync (``offboard.ticker.LockstepTicker``), whatever the trigger: there the
+vehicle's clock decides when a tick happens.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from offboard.ticker import LockstepTicker, RealtimeTicker, Tick, clamp
+
+TRIGGERS = ("pose", "timer")
+
+
+@dataclass(frozen=True, slots=True)
+class LoopConfig:
+    """``[loop]``: ``trigger`` = ``"pose"`` (a tick per new pose, fed at ``rate_hz`` between poses) or ``"timer"``
+    (fixed-rate ticks at ``rate_hz``). Real time only; lockstep ticks on the vehicle's sync."""
+
+    trigger: str = "timer"
+
+    def __post_init__(self) -> None:
+        if self.trigger not in TRIGGERS:
+            raise ValueError(f"trigger must be one of {', '.join(TRIGGERS)}, got {self.trigger!r}")
+
+
+class PoseTicker:
+    """Ticks at each new pose of ``mocap`` (``offboard.mocap_input.MocapInput``), and at the latest one period after
+    the previous tick (``kind`` ``"timer"``: the feed between poses, or the fixed rate when the stream stops).
+
+    A timer tick that starts more than one period late is an overrun (as ``RealtimeTicker`` counts them); a pose
+    tick is never late. ``pose_ticks`` / ``timer_ticks`` count the two kinds.
+    """
+
+    def __init__(self, mocap, rate_hz: float, dt_min_s: float, dt_max_s: float, *,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
+        self.mocap = mocap
+        self.period = 1.0 / rate_hz
+        self.dt_min, self.dt_max = dt_min_s, dt_max_s
+        self.clock = clock
+        self.index = -1
+        self.overruns = 0
+        self.pose_ticks = 0
+        self.timer_ticks = 0
+        self._seq = -1
+        self._t_prev: float | None = None
+
+    def next(self) -> Tick:
+        mocap = self.mocap
+        if self._t_prev is None:
+            now = self.clock()
+            self._seq = mocap.last_seq
+            return self._tick(now, 0.0, pose=False)
+        deadline = self._t_prev + self.period
+        remaining = deadline - self.clock()
+        seq = self._seq
+        # a valid sample newer than the last tick's (tracked or not: an untracked one is news for the failsafes)
+        if remaining > 0.0 and mocap.wait_for_seq(seq + 1 if seq >= 0 else 0, remaining):
+            now = self.clock()
+            self._seq = mocap.last_seq
+            return self._tick(now, 0.0, pose=True)
+        now = self.clock()
+        late = max(0.0, now - deadline)
+        if late > self.period:
+            self.overruns += 1
+        self._seq = mocap.last_seq
+        return self._tick(now, late, pose=False)
+
+    def _tick(self, now: float, late: float, *, pose: bool) -> Tick:
+        dt_raw = self.period if self._t_prev is None else now - self._t_prev
+        self._t_prev = now
+        self.index += 1
+        if pose:
+            self.pose_ticks += 1
+        else:
+            self.timer_ticks += 1
+        return Tick(self.index, now, clamp(dt_raw, self.dt_min, self.dt_max), dt_raw, late)
+
+
+def make_ticker(cfg, link, mocap):
+    """The ticker of a run of ``cfg`` (``offboard.config.OffboardConfig``)."""
+    if cfg.lockstep:
+        return LockstepTicker(link, mocap, cfg.dt_min_s, cfg.dt_max_s, resend_s=cfg.lockstep_resend_s)
+    if cfg.loop.trigger == "pose":
+        return PoseTicker(mocap, cfg.rate_hz, cfg.dt_min_s, cfg.dt_max_s)
+    return RealtimeTicker(cfg.rate_hz, cfg.dt_min_s, cfg.dt_max_s)
