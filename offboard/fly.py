@@ -25,6 +25,8 @@ from offboard.mocap_input import MocapInput
 from offboard.trigger import make_ticker
 
 SWITCH_INTERVAL_S = 0.0005
+LOCKSTEP_PEER_WAIT_S = 5.0
+"""Lockstep: how long to wait for the Zenoh session to reach the vehicle before the first sync is answered."""
 
 
 def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | Path | None = None,
@@ -50,6 +52,8 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
         log.log_config(cfg_dict)
         session = stack.enter_context(open_session(listen=cfg.zenoh.listen, connect=connect,
                                                    config_file=zenoh_config_file))
+        if cfg.lockstep and connect:
+            _wait_for_peer(session, LOCKSTEP_PEER_WAIT_S)
         mocap = stack.enter_context(MocapInput(session, cfg.body, fmt=cfg.zenoh.pose_format,
                                                ros2_key=cfg.zenoh.ros2_key or None, clock_ns=time.time_ns))
         link = stack.enter_context(MavlinkLink(
@@ -67,6 +71,22 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
         result.counters["flavour"] = link.flavour
         result.log_path = str(path)
     return result
+
+
+def _wait_for_peer(session, timeout_s: float) -> bool:
+    """Lockstep: block (wall clock) until the session is connected to a peer or router; ``False`` on timeout.
+
+    The vehicle starts its mocap stream at the first answered sync and waits only briefly for our subscriber; a
+    session still retrying its connect (the vehicle was not listening yet when we opened it: Zenoh retries after
+    1 s, then 2 s...) would miss the first poses, and the flight would start at a wall-clock-dependent sim time.
+    """
+    deadline = time.monotonic() + timeout_s
+    info = session.info
+    while not (any(True for _ in info.peers_zid()) or any(True for _ in info.routers_zid())):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.002)
+    return True
 
 
 def _counters_dict(counters) -> dict:

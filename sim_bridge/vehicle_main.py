@@ -196,6 +196,9 @@ class SimVehicle:
             occlusion_mode=mc.occlusion_mode,
             jumps=mc.pose_jumps(),
             psi_line_rad=cfg.psi_line_rad,
+            # lockstep: a full Zenoh queue waits instead of dropping the pose (a drop would make the flight depend
+            # on the wall clock; the sim clock stands still meanwhile)
+            block_on_congestion=self.lockstep,
         )
         log.info(
             "mocap: publishing %s at %.0f Hz on zenoh %s", self.mocap.key, mc.rate_hz, list(z.listen) or list(z.connect)
@@ -387,6 +390,10 @@ class SimVehicle:
             return
         if not wait_for_subscribers(self.mocap.publisher, timeout_s):
             log.warning("lockstep: no mocap subscriber after %.1f s; starting the mocap stream anyway", timeout_s)
+            return
+        # The match is reported when the subscriber's declaration arrives; the route of the first put can still be
+        # on its way (pose 0 lost under load: the flight then starts 8 ms later). The sim clock stands still here.
+        time.sleep(ROUTE_SETTLE_S)
 
     # -- the reboot fault ([sim] reboot_at_s) -------------------------------------------------------------------------
     def _reboot(self) -> None:
@@ -770,6 +777,10 @@ class SimVehicle:
         del key
         if self.autopilot.events and not self.lockstep:
             self._flush_events()
+
+
+ROUTE_SETTLE_S = 0.05
+"""Lockstep: wall time between the subscriber match and the first pose."""
 
 
 def _mocap_next_event_ns(mocap) -> int:
