@@ -25,6 +25,7 @@ def test_config_file_then_explicit_endpoints(tmp_path, zenoh_endpoint):
         assert s.info.zid() is not None
 
 
+@pytest.mark.realtime  # a wall-clock bound
 def test_peers_match_quickly(zenoh_endpoint):
     t0 = time.monotonic()
     with open_session(listen=[zenoh_endpoint]) as a, open_session(connect=[zenoh_endpoint]) as b:

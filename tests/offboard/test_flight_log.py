@@ -117,6 +117,7 @@ def test_open_fails_early_naming_the_path(tmp_path):
         FlightLogWriter.open(tmp_path / "g.mcap", flush_interval_s=1.0)
 
 
+@pytest.mark.realtime  # a wall-clock bound on each call: on a loaded machine a preemption can exceed it
 def test_logging_never_blocks_and_counts_drops(tmp_path):
     log = FlightLogWriter.open(tmp_path / "slow.mcap", queue_size=64)
     real_add = log._mcap.add_message

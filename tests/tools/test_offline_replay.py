@@ -17,6 +17,10 @@ from tools.offline_replay import replay_offline
 
 LAW_STATES = ("takeoff", "mission", "land")
 
+# The session cache of demo flights lives in one worker: these modules share it there (scripts/test.sh runs
+# pytest-xdist with --dist loadgroup), so the flights are flown once per run, not once per worker.
+pytestmark = pytest.mark.xdist_group("demo_flights")
+
 
 @pytest.fixture(scope="module")
 def flights(tmp_path_factory):

@@ -31,6 +31,10 @@ from tools.replay_lockstep import (
 
 OCCLUDED = range(100, 112)
 
+# The session cache of demo flights lives in one worker: these modules share it there (scripts/test.sh runs
+# pytest-xdist with --dist loadgroup), so the flights are flown once per run, not once per worker.
+pytestmark = pytest.mark.xdist_group("demo_flights")
+
 
 @pytest.fixture(scope="module")
 def mocap_logs(tmp_path_factory):

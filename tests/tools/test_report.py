@@ -19,6 +19,10 @@ from tools.report import fmt_num, make_report
 
 SECTIONS = ("## Summary", "## Mission metrics", "## Loop timing", "## Events and failsafes", "## Figures")
 
+# The session cache of demo flights lives in one worker: these modules share it there (scripts/test.sh runs
+# pytest-xdist with --dist loadgroup), so the flights are flown once per run, not once per worker.
+pytestmark = pytest.mark.xdist_group("demo_flights")
+
 
 @pytest.fixture(scope="module")
 def flights(tmp_path_factory):
