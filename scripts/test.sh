@@ -25,7 +25,7 @@ start=$(date +%s)
 if [ "${#args[@]}" -gt 0 ]; then
     exec .venv/bin/python -m pytest -q "${parallel[@]}" "${args[@]}"
 fi
-.venv/bin/python -m pytest -q "${parallel[@]}" -m "not realtime"
+.venv/bin/python -m pytest -q "${parallel[@]}" --durations=15 -m "not realtime"
 echo "test.sh: step 1 (all but realtime) passed in $(( $(date +%s) - start )) s"
 rt_start=$(date +%s)
 set +e
