@@ -30,14 +30,20 @@ SUBCOMMANDS = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser, or (``command``) one with just that subcommand when its module is named after it: each
+    module imports what its command needs (``report`` matplotlib, ``sim`` the scenario), and a process that runs
+    ``pvtol vehicle`` (every simulated flight starts one) should not pay for the others' imports."""
     parser = argparse.ArgumentParser(
         prog="pvtol",
         description="PVTOL offboard flight control: control laws, simulated vehicle, MAVLink/Zenoh runtime, log tools.",
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     subparsers.required = True
-    for name in SUBCOMMANDS:
+    names = SUBCOMMANDS
+    if command is not None and command.replace("-", "_") in SUBCOMMANDS:
+        names = (command.replace("-", "_"),)
+    for name in names:
         try:
             module = importlib.import_module(f"tools.commands.{name}")
         except ModuleNotFoundError as exc:
@@ -46,11 +52,14 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         module.add_parser(subparsers)
+    if command is not None and command not in subparsers.choices:
+        return build_parser()  # the command's module is named otherwise: the whole parser finds it (or says no)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv and not argv[0].startswith("-") else None)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -202,6 +202,9 @@ def summarize(result: FlightResult, *, controller: str, params: str, rate_hz: fl
         },
         "mission_time_s": float(sig["t"][-1]) if len(sig["t"]) else 0.0,
         "wall_s": wall_s,
+        # simulated (lockstep) or flown (real time) seconds: one tick per loop period
+        "flown_s": result.stats.ticks / rate_hz,
+        "speed_x": result.stats.ticks / rate_hz / wall_s if wall_s > 0 else None,
         "log": result.log_path,
         "final_state": result.final_state,
         "counters": result.counters,

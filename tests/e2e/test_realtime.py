@@ -27,3 +27,29 @@ def test_realtime_flight_keeps_rate_and_latency(fly, autopilot):
     assert np.percentile(lat, 50) < 10.0
     assert np.percentile(lat, 99) < 25.0
     assert np.percentile(st.jitter_ms, 50) < 1.0
+
+
+@pytest.mark.parametrize("trigger", ["pose", "timer"])
+def test_pose_trigger_sends_each_new_pose_at_once(fly, trigger):
+    """``[loop] trigger = "pose"``: each new pose starts a tick, so capture -> setpoint is transport plus one tick's
+    work instead of transport plus the wait for a fixed-rate tick (up to one period, 4 ms); the fixed-rate feed keeps
+    the stream at >= rate_hz between poses."""
+    from dataclasses import replace
+
+    from offboard.config import OffboardConfig
+    from offboard.trigger import LoopConfig
+
+    base = replace(OffboardConfig(), loop=LoopConfig(trigger=trigger))
+    result, summary = fly("hsc", mission=HOVER, lockstep=False, max_duration_s=60.0, base=base)
+    assert result.outcome == "completed", summary
+    st = result.stats
+    flown_s = result.events[-1]["t"] - result.events[0]["t"]  # monotonic loop time, first to last event
+    reaction = np.asarray(st.reaction_ms)
+    assert len(reaction) > 60 * flown_s  # most of the 120 Hz poses were used
+    if trigger == "pose":
+        assert result.counters["trigger_pose_ticks"] > 60 * flown_s
+        assert st.ticks >= 0.9 * 250 * flown_s  # fed at >= rate_hz between poses
+        assert np.percentile(reaction, 50) < 1.0  # no wait for a tick (the timer's median wait is ~2 ms)
+    else:
+        assert "trigger_pose_ticks" not in result.counters
+        assert np.percentile(reaction, 50) > 1.0

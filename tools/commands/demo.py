@@ -69,6 +69,10 @@ def format_table(rows: list[dict]) -> str:
                        f"{m['peak_abs_u2']:7.3f} | {settle:<20}")
         lines.append(f"{r['controller']:<4} {r['autopilot']:<9} {r['outcome']:<10} | {metrics} | "
                      f"{r['loop']['ticks']:>6} {lat_s:>15} {r['wall_s']:6.1f}")
+    wall = sum(r["wall_s"] for r in rows)
+    flown = sum(r["flown_s"] for r in rows)
+    lines.append(f"wall time {wall:.1f} s for {flown:.1f} s of flight ({flown / wall:.1f}x real time)"
+                 + (f", {wall / len(rows):.1f} s per law" if len(rows) > 1 else ""))
     lines.append("Mission metrics as `pvtol sim` computes them (mission time from 0 at the mission start); latency is "
                  "pose capture -> setpoint sent, in sim time under lockstep.")
     return "\n".join(lines)
