@@ -247,7 +247,9 @@ class OffboardConfig:
     ``dt`` is clamped to them), ``controller`` (``controllers.registry`` name) and ``params`` (its preset),
     ``lockstep`` (drive the loop by the vehicle's sim clock), ``lockstep_resend_s`` (lockstep: re-send the last
     answer after this much wall time with the vehicle's clock standing still, i.e. the answer was probably lost),
-    ``body`` (mocap body name), ``psi_line_deg`` (flight line heading, 0 = north)."""
+    ``lockstep_pose_timeout_s`` (lockstep: how long a tick waits for the pose the vehicle announced before it goes
+    on without it; keep it below the vehicle's ``lockstep.timeout_s``), ``body`` (mocap body name),
+    ``psi_line_deg`` (flight line heading, 0 = north)."""
 
     rate_hz: float = 250.0
     dt_min_s: float = 0.0001
@@ -256,6 +258,7 @@ class OffboardConfig:
     params: str = "sim"
     lockstep: bool = False
     lockstep_resend_s: float = 0.15
+    lockstep_pose_timeout_s: float = 0.5
     body: str = "pvtol"
     psi_line_deg: float = 0.0
     mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
@@ -290,6 +293,7 @@ class OffboardConfig:
         if not isinstance(self.lockstep, bool):
             raise ValueError(f"lockstep must be a bool, got {self.lockstep!r}")
         _number("lockstep_resend_s", self.lockstep_resend_s, lo=0.005, hi=5.0)
+        _number("lockstep_pose_timeout_s", self.lockstep_pose_timeout_s, lo=0.01, hi=30.0)
         try:
             pose_key(self.body)
         except ValueError as exc:

@@ -94,7 +94,8 @@ class PoseTicker:
 def make_ticker(cfg, link, mocap):
     """The ticker of a run of ``cfg`` (``offboard.config.OffboardConfig``)."""
     if cfg.lockstep:
-        return LockstepTicker(link, mocap, cfg.dt_min_s, cfg.dt_max_s, resend_s=cfg.lockstep_resend_s)
+        return LockstepTicker(link, mocap, cfg.dt_min_s, cfg.dt_max_s, resend_s=cfg.lockstep_resend_s,
+                              pose_timeout_s=cfg.lockstep_pose_timeout_s)
     if cfg.loop.trigger == "pose":
         return PoseTicker(mocap, cfg.rate_hz, cfg.dt_min_s, cfg.dt_max_s)
     return RealtimeTicker(cfg.rate_hz, cfg.dt_min_s, cfg.dt_max_s)

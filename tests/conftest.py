@@ -6,6 +6,14 @@ import socket
 
 import pytest
 
+from tools.demo import DEMO_LOCKSTEP_TIMEOUT_S
+
+POSE_TIMEOUT_S = DEMO_LOCKSTEP_TIMEOUT_S - 1.0
+"""``lockstep_pose_timeout_s`` of lockstep test flights against the demo vehicle (tests/e2e/conftest.py ``fly``,
+tests/tools/flight_fixtures.py). The loop's default, 0.5 s, suits a default vehicle (1 s lockstep timeout); the demo
+vehicle waits ``DEMO_LOCKSTEP_TIMEOUT_S``, and a pose held up by a loaded machine (a Zenoh thread not scheduled for
+half a second) must not make a flight start or go on at another sim time."""
+
 
 def _free_port(kind: int) -> int:
     with socket.socket(socket.AF_INET, kind) as s:

@@ -36,6 +36,10 @@ def _free_port(kind: int) -> int:
         return s.getsockname()[1]
 
 
+DEMO_LOCKSTEP_TIMEOUT_S = 3.0
+"""The demo vehicle's ``lockstep.timeout_s`` (client silence before it free-runs)."""
+
+
 def vehicle_settings(autopilot: str, *, udp_port: int, local_port: int, zenoh_listen: str, lockstep: bool,
                      body: str = "pvtol") -> dict:
     """The vehicle's configuration: on the ground under the mission start, ArduPilot taking thrust as thrust."""
@@ -46,7 +50,7 @@ def vehicle_settings(autopilot: str, *, udp_port: int, local_port: int, zenoh_li
         "mocap": {"body": body},
         # 3 s of client silence before the vehicle free-runs: a loaded machine can stall a starting client for over
         # a second; a killed loop still hands the vehicle to its own offboard-loss failsafe within seconds.
-        "lockstep": {"enabled": lockstep, "timeout_s": 3.0},
+        "lockstep": {"enabled": lockstep, "timeout_s": DEMO_LOCKSTEP_TIMEOUT_S},
         "sim": {"initial_state": [PAPER_START_X, 0.0, 0.0, 0.0, 0.0, 0.0]},
     }
     if autopilot == "ardupilot":

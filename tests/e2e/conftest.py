@@ -10,6 +10,7 @@ import pytest
 
 from offboard.config import OffboardConfig
 from offboard.flight_log import read_flight_log
+from tests.conftest import POSE_TIMEOUT_S
 from tools.demo import fly_demo, signals
 
 
@@ -28,6 +29,8 @@ def fly(tmp_path):
     def _fly(controller="hsc", *, autopilot="px4", params="sim", vehicle=None, base=None, mission=None,
              lockstep=True, max_duration_s=200.0, on_status=None, **top):
         cfg = base if base is not None else OffboardConfig()
+        if lockstep and "lockstep" not in (vehicle or {}):
+            cfg = replace(cfg, lockstep_pose_timeout_s=POSE_TIMEOUT_S)
         if top:
             cfg = replace(cfg, **top)
         result, summary = fly_demo(controller, autopilot=autopilot, params=params, lockstep=lockstep,

@@ -138,6 +138,7 @@ def test_untracked_mocap_triggers_land_on_ardupilot(fly):
 
 
 # ------------------------------------------------------------------------------------------------ vehicle
+@pytest.mark.realtime  # a real-time flight
 def test_vehicle_reboot_in_real_time_is_attitude_stale_then_stop(fly):
     # Real time, so the loop lives through the vehicle's 2.5 s of silence: ATTITUDE is stale after 0.2 s (LAND; the
     # LAND command goes unanswered), then the fresh boot (time_boot_ms from 0, disarmed): the loop notices the
@@ -156,6 +157,7 @@ def test_vehicle_reboot_in_real_time_is_attitude_stale_then_stop(fly):
     assert log.ticks[-1]["t"] - reboot[0]["t"] < 0.1  # the run ends there: nothing is re-armed
 
 
+@pytest.mark.realtime  # a real-time flight: its timing is the wall clock's
 def test_heartbeat_lost_lands(tmp_path):
     """Real time; a relay between the vehicle and the loop starts dropping the vehicle's HEARTBEATs mid-mission (the
     rest of the telemetry keeps flowing): heartbeat_lost after 1.5 s, and the autopilot is asked to LAND."""
@@ -458,7 +460,13 @@ def test_a_stop_signal_ends_pvtol_fly_at_once_while_it_waits_for_a_vehicle(tmp_p
     """No vehicle at all (WAIT_INPUTS, the link never hears anything): one signal ends it at once, exit 1."""
     fly_proc = _fly_cli(free_udp_port(), f"tcp/127.0.0.1:{free_tcp_port()}", tmp_path / "waiting.mcap")
     try:
-        time.sleep(2.0)  # imports, log, Zenoh session, link: then the loop waits for inputs
+        # The flight log is opened after the signal handlers are installed (tools/commands/fly.py): from then on a
+        # signal is the program's to handle (a fixed sleep lost the race on a loaded machine: killed by the default
+        # handler during the imports).
+        deadline = time.monotonic() + 60.0
+        while not (tmp_path / "waiting.mcap").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)  # Zenoh session, link: then the loop waits for inputs
         t_sig = time.monotonic()
         fly_proc.send_signal(sig)
         out, err = fly_proc.communicate(timeout=20)

@@ -39,10 +39,11 @@ def _fly(name: str, out: Path) -> Flight:
     from dataclasses import replace
 
     from offboard.config import OffboardConfig
+    from tests.conftest import POSE_TIMEOUT_S
     from tools.demo import fly_demo
 
     law, _, variant = name.partition("-")
-    base = OffboardConfig()
+    base = replace(OffboardConfig(), lockstep_pose_timeout_s=POSE_TIMEOUT_S)
     if variant == "paper":
         base = replace(base, assist=replace(base.assist, enabled=False))
     result, summary = fly_demo(law, out_dir=out / name, mission=short_mission(), max_duration_s=120.0, base=base)

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 
+import pytest
+
 from tools.bench import replay as bench
 
 
+@pytest.mark.realtime  # a benchmark's wall-clock figures (publish lateness) are asserted
 def test_bench_replay_smoke():
     parser = argparse.ArgumentParser()
     bench.add_arguments(parser)

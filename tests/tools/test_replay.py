@@ -105,8 +105,8 @@ def test_stop_event_and_config_errors(motive_log, zenoh_endpoint):
     log, _ = motive_log
     stop = threading.Event()
     timer = threading.Timer(0.3, stop.set)
-    timer.start()
     with open_session(listen=(zenoh_endpoint,)) as session:
+        timer.start()  # after the session is open: the 0.3 s are the replay's
         stats = replay(ReplayConfig(log=log, speed=1.0, loop=True), stop_event=stop, session=session)
     timer.cancel()
     assert 0.25 < stats.wall_s < 1.5 and 40 < stats.published < 400
