@@ -38,7 +38,7 @@ class LoopConfig:
 
 class PoseTicker:
     """Ticks at each new pose of ``mocap`` (``offboard.mocap_input.MocapInput``), and at the latest one period after
-    the previous tick (``kind`` ``"timer"``: the feed between poses, or the fixed rate when the stream stops).
+    the previous tick (a timer tick: the feed between poses, or the fixed rate when the stream stops).
 
     A timer tick that starts more than one period late is an overrun (as ``RealtimeTicker`` counts them); a pose
     tick is never late. ``pose_ticks`` / ``timer_ticks`` count the two kinds.
@@ -68,8 +68,9 @@ class PoseTicker:
         deadline = self._t_prev + self.period
         remaining = deadline - self.clock()
         seq = self._seq
-        # a valid sample newer than the last tick's (tracked or not: an untracked one is news for the failsafes)
-        if remaining > 0.0 and mocap.wait_for_seq(seq + 1 if seq >= 0 else 0, remaining):
+        # a valid sample newer than the last tick's (tracked or not: an untracked one is news for the failsafes);
+        # one that came while the last tick ran (remaining <= 0: a late tick) is found without waiting
+        if mocap.wait_for_seq(seq + 1 if seq >= 0 else 0, max(remaining, 0.0)):
             now = self.clock()
             self._seq = mocap.last_seq
             return self._tick(now, 0.0, pose=True)
