@@ -101,15 +101,20 @@ def test_window_rename_and_speed_10(motive_log, zenoh_endpoint):
     assert 0.08 < stats.wall_s < 0.6  # 1 s of log at 10x
 
 
-def test_stop_event_and_config_errors(motive_log, zenoh_endpoint):
+@pytest.mark.realtime  # the replay's wall time against a wall-clock timer
+def test_stop_event_ends_a_looping_replay(motive_log, zenoh_endpoint):
     log, _ = motive_log
     stop = threading.Event()
     timer = threading.Timer(0.3, stop.set)
     with open_session(listen=(zenoh_endpoint,)) as session:
-        timer.start()  # after the session is open: the 0.3 s are the replay's
+        timer.start()
         stats = replay(ReplayConfig(log=log, speed=1.0, loop=True), stop_event=stop, session=session)
     timer.cancel()
     assert 0.25 < stats.wall_s < 1.5 and 40 < stats.published < 400
+
+
+def test_config_errors(motive_log):
+    log, _ = motive_log
     with pytest.raises(ValueError, match="holds no samples"):
         replay(ReplayConfig(log=log, start_s=100.0), session=None)
     with pytest.raises(ValueError, match="unknown bodies"):

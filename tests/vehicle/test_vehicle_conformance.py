@@ -28,6 +28,7 @@ ON_PURPOSE = {
 }
 
 
+@pytest.mark.realtime  # a real-time vehicle: the script's stream rates are measured on the wall clock
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_vehicle_answers_the_conformance_script_as_the_real_sitl(autopilot):
     reference = json.loads((DATA / f"transcript-{autopilot}.json").read_text())

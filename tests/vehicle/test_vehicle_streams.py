@@ -143,6 +143,7 @@ def test_ardupilot_message_interval_limits(realtime):
     assert c.wait_for("MESSAGE_INTERVAL", 2.0, lambda m: m.message_id == int(mid)).interval_us == 4000
 
 
+@pytest.mark.realtime  # stream rates counted on the wall clock
 def test_px4_onboard_link_streams_and_ignores_request_data_stream(realtime):
     """PX4 mavlink_main.cpp ``configure_streams_to_default`` for MAVLINK_MODE_ONBOARD: ATTITUDE 100,
     ATTITUDE_QUATERNION 50, HIGHRES_IMU 50, LOCAL_POSITION_NED 30, ATTITUDE_TARGET 10, EXTENDED_SYS_STATE 5,
