@@ -22,9 +22,11 @@ from offboard.loop import OffboardLoop
 from offboard.mavlink_link import MavlinkLink
 from offboard.missions import Mission, build_mission
 from offboard.mocap_input import MocapInput
-from offboard.ticker import LockstepTicker, RealtimeTicker
+from offboard.trigger import make_ticker
 
 SWITCH_INTERVAL_S = 0.0005
+LOCKSTEP_PEER_WAIT_S = 5.0
+"""Lockstep: how long to wait for the Zenoh session to reach the vehicle before the first sync is answered."""
 
 
 def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | Path | None = None,
@@ -52,16 +54,15 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
         log.log_config(cfg_dict)
         session = stack.enter_context(open_session(listen=cfg.zenoh.listen, connect=connect,
                                                    config_file=zenoh_config_file))
+        if cfg.lockstep and connect:
+            _wait_for_peer(session, LOCKSTEP_PEER_WAIT_S)
         mocap = stack.enter_context(MocapInput(session, cfg.body, fmt=cfg.zenoh.pose_format,
                                                ros2_key=cfg.zenoh.ros2_key or None, clock_ns=time.time_ns))
         link = stack.enter_context(MavlinkLink(
             m.connstr, source_system=m.system_id, source_component=m.component_id, target_system=m.target_system,
             target_component=m.target_component, flavour=m.flavour, signing_key=key,
             require_signing=m.require_signing))
-        if cfg.lockstep:
-            ticker = LockstepTicker(link, mocap, cfg.dt_min_s, cfg.dt_max_s, resend_s=cfg.lockstep_resend_s)
-        else:
-            ticker = RealtimeTicker(cfg.rate_hz, cfg.dt_min_s, cfg.dt_max_s)
+        ticker = make_ticker(cfg, link, mocap)
         loop = OffboardLoop(cfg, link=link, mocap=mocap, ticker=ticker, mission=mission, log=log,
                             abort_requested=abort_requested, stop_requested=stop_requested, on_status=on_status,
                             max_duration_s=max_duration_s)
@@ -72,6 +73,22 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
         result.counters["flavour"] = link.flavour
         result.log_path = str(path)
     return result
+
+
+def _wait_for_peer(session, timeout_s: float) -> bool:
+    """Lockstep: block (wall clock) until the session is connected to a peer or router; ``False`` on timeout.
+
+    The vehicle starts its mocap stream at the first answered sync and waits only briefly for our subscriber; a
+    session still retrying its connect (the vehicle was not listening yet when we opened it: Zenoh retries after
+    1 s, then 2 s...) would miss the first poses, and the flight would start at a wall-clock-dependent sim time.
+    """
+    deadline = time.monotonic() + timeout_s
+    info = session.info
+    while not (any(True for _ in info.peers_zid()) or any(True for _ in info.routers_zid())):
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.002)
+    return True
 
 
 def _counters_dict(counters) -> dict:
