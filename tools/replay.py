@@ -9,6 +9,13 @@ overshoots by ~0.05-0.4 ms (more on a loaded machine), and the spin costs ~25 % 
 ``speed=None`` is "max": no schedule, publishers with congestion control BLOCK and reliable delivery, so a slow
 subscriber slows the replay down instead of losing samples.
 
+Start: by default the replay waits (up to ``wait_subscriber_s``, 10 s) until a subscriber has matched every body's
+publisher, or until one has matched and no further one matched for ``MATCH_GRACE_S`` (a consumer of one body of a
+multi-body log), before the first sample: Zenoh routes a put only to subscribers whose declaration has reached the
+publisher's session, so publishing at once (``--speed max`` above all) loses the start of the log to a subscriber
+that is already listening but not yet matched. The wait, its outcome and the bodies nobody subscribed to are in
+``ReplayStats``; ``wait_subscriber_s=0`` starts at once.
+
 Re-stamping on publish (what a subscriber sees):
 
 - ``t_capture_ns`` = replay start (CLOCK_REALTIME) + the sample's capture offset in the log (+ one log period per
@@ -35,10 +42,25 @@ from pathlib import Path
 import zenoh
 
 from interfaces.pose_wire import encode_pose, pose_key
-from interfaces.zenoh_session import open_session
+from interfaces.zenoh_session import make_config
 from tools.mocap_log import MocapRecord, read_mocap_log
 
 DEFAULT_SPIN_S = 0.001
+DEFAULT_WAIT_SUBSCRIBER_S = 10.0
+"""Longest wait [s] for a matched subscriber before the first sample (0 = start at once)."""
+MATCH_GRACE_S = 0.5
+"""Once one body's publisher has matched, how long [s] to wait for the others before starting anyway."""
+SEND_BUFFER_BYTES = 65536
+"""TCP send buffer of a replay's own session (Zenoh ``transport/link/tcp/so_sndbuf``). Loopback autotuning lets
+~44 000 samples sit in buffers with the subscriber stalled (measured), and Zenoh's close drains for only ~2.5 s: a
+slow subscriber then loses the tail of a ``--speed max`` replay. With 64 KB, puts block after ~4 200 samples
+(measured), so the publish rate follows the subscriber and the drain time below is bounded."""
+IN_FLIGHT_SAMPLES = 5000
+"""Upper bound of samples between a returned ``put`` and the subscriber, with ``SEND_BUFFER_BYTES`` (measured 4 225)."""
+MAX_DRAIN_S = 10.0
+DRAIN_FLOOR_RATE = 10_000.0
+"""Subscriber rate [samples/s] assumed when the puts never blocked (so the subscriber's own rate is unknown)."""
+"""Longest the session stays open after the last ``--speed max`` sample for the in-flight ones to arrive."""
 LATENESS_WINDOW = 1_000_000
 """Publishes kept for the lateness percentiles (a looping replay runs for hours; memory stays bounded)."""
 
@@ -60,7 +82,7 @@ class ReplayConfig:
     """Window end [s from the log's first capture time], inclusive."""
     rename: tuple[tuple[str, str], ...] = ()
     """``(old, new)`` body renames."""
-    wait_subscriber_s: float = 0.0
+    wait_subscriber_s: float = DEFAULT_WAIT_SUBSCRIBER_S
     """Before starting, wait up to this long [s] for a subscriber to match (0 = start at once)."""
     spin_s: float = DEFAULT_SPIN_S
     """Sleep until this long [s] before a due time, then spin."""
@@ -110,7 +132,17 @@ class ReplayStats:
     """Largest lateness over the whole run [ns]."""
     matched: bool = True
     """A subscriber matched before the first publish (always True when ``wait_subscriber_s`` is 0)."""
+    waited_s: float = 0.0
+    """How long the replay waited for subscribers before the first sample [s]."""
+    wait_timeout_s: float = 0.0
+    """The configured wait (``wait_subscriber_s``): 0 = started at once without waiting."""
+    unmatched: list[str] = field(default_factory=list)
+    """Bodies whose publisher had no matched subscriber when the replay started (after the wait)."""
     finished: bool = False
+    drain_s: float = 0.0
+    """How long the session stayed open after the last sample for the samples in flight [s]."""
+    waiting: bool = False
+    """True while the replay waits for subscribers (the progress line says so)."""
 
     @property
     def rate_hz(self) -> float:
@@ -131,6 +163,8 @@ class ReplayStats:
         return {"p50": _pct(s, 50) / 1e6, "p99": _pct(s, 99) / 1e6, "max": max(s[-1], self.lateness_max_ns) / 1e6}
 
     def progress_line(self, width: int = 30) -> str:
+        if self.waiting:
+            return f"waiting for a subscriber: {self.waited_s:.1f}/{self.wait_timeout_s:g} s"
         frac = 0.0 if self.window_s <= 0 else min(1.0, self.position_s / self.window_s)
         bar = "#" * int(round(frac * width))
         speed = "max" if self.speed is None else f"{self.speed:g}x"
@@ -224,7 +258,10 @@ def replay(
         _run(cfg, session, items, period_ns, seq_span, stats, stop_event, progress)
     else:
         try:
-            own = open_session(cfg.listen, cfg.connect, cfg.zenoh_config)
+            zcfg = make_config(cfg.listen, cfg.connect, cfg.zenoh_config)
+            if cfg.zenoh_config is None:
+                zcfg.insert_json5("transport/link/tcp/so_sndbuf", str(SEND_BUFFER_BYTES))
+            own = zenoh.open(zcfg)
         except ValueError:
             raise
         except Exception as exc:  # zenoh.ZError: address in use, bad config file, ...
@@ -246,6 +283,50 @@ def _declare_publishers(session: zenoh.Session, bodies: list[str], express: bool
     }
 
 
+def _wait_for_subscribers(pubs: Mapping[str, zenoh.Publisher], timeout_s: float, stats: ReplayStats,
+                          stop_event: threading.Event, progress: Callable[[ReplayStats], None] | None,
+                          progress_interval_s: float) -> None:
+    """Wait until every publisher matched, or one did and ``MATCH_GRACE_S`` passed without another, or time-out."""
+    t0 = time.monotonic()
+    deadline = t0 + timeout_s
+    last_new = next_prog = t0
+    seen: set[str] = set()
+    stats.waiting = True
+    while not stop_event.is_set():
+        now = time.monotonic()
+        if progress is not None and now >= next_prog:
+            stats.waited_s = now - t0
+            progress(stats)
+            next_prog = now + progress_interval_s
+        matched = {b for b, p in pubs.items() if p.matching_status.matching}
+        if matched - seen:
+            seen |= matched
+            last_new = now
+        if len(matched) == len(pubs) or now >= deadline or (matched and now - last_new >= MATCH_GRACE_S):
+            break
+        time.sleep(0.002)
+    stats.waiting = False
+    stats.waited_s = time.monotonic() - t0
+    stats.unmatched = [b for b, p in pubs.items() if not p.matching_status.matching]
+    stats.matched = len(stats.unmatched) < len(pubs)
+
+
+def _drain_s(checkpoints: deque[tuple[int, int]], published: int) -> float:
+    """Time for the samples still in flight after the last put to reach a subscriber, from the recent put rate.
+
+    With blocking publishers and a bounded send buffer the put rate is the subscriber's rate once the buffers are
+    full; a replay too short to fill them does not show that rate, so ``DRAIN_FLOOR_RATE`` stands in for it.
+    """
+    t_end, n_end = time.perf_counter_ns(), published
+    t_ref, n_ref = checkpoints[0]
+    for t, n in reversed(checkpoints):
+        t_ref, n_ref = t, n
+        if n_end - n >= IN_FLIGHT_SAMPLES:
+            break
+    rate = (n_end - n_ref) / max((t_end - t_ref) / 1e9, 1e-6)
+    return min(MAX_DRAIN_S, 2.0 * min(published, IN_FLIGHT_SAMPLES) / max(min(rate, DRAIN_FLOOR_RATE), 1.0))
+
+
 def _run(
     cfg: ReplayConfig,
     session: zenoh.Session,
@@ -260,14 +341,13 @@ def _run(
     # Express (no batching) for timed replays: each sample leaves at once. Batching for max speed: throughput.
     pubs = _declare_publishers(session, bodies, express=cfg.speed is not None)
     mono0: int | None = None
+    checkpoints: deque[tuple[int, int]] = deque(maxlen=64)
     try:
+        stats.wait_timeout_s = cfg.wait_subscriber_s
         if cfg.wait_subscriber_s > 0:
-            deadline = time.monotonic() + cfg.wait_subscriber_s
-            while not all(p.matching_status.matching for p in pubs.values()):
-                if time.monotonic() >= deadline or stop_event.is_set():
-                    stats.matched = False
-                    break
-                time.sleep(0.005)
+            _wait_for_subscribers(pubs, cfg.wait_subscriber_s, stats, stop_event, progress, cfg.progress_interval_s)
+            if stop_event.is_set():
+                return
         per_body = dict.fromkeys(bodies, 0)
         stats.per_body = per_body
         passes = (cfg.loops if cfg.loops is not None else None) if cfg.loop else 1
@@ -280,6 +360,7 @@ def _run(
         mono0 = perf_ns()
         rt0 = now_rt()
         next_prog = mono0 + prog_ns
+        checkpoints.append((mono0, 0))
         loop_idx = 0
         while passes is None or loop_idx < passes:
             loop_log_ns = loop_idx * period_ns
@@ -325,6 +406,8 @@ def _run(
                 )
                 pubs[it.body].put(encode_pose(sample))
                 stats.published += 1
+                if stats.published & 0x1FF == 0:
+                    checkpoints.append((perf_ns(), stats.published))
                 per_body[it.body] += 1
                 if not rec.tracked:
                     stats.untracked += 1
@@ -339,7 +422,10 @@ def _run(
             stats.wall_s = (time.perf_counter_ns() - mono0) / 1e9
         if progress is not None:
             progress(stats)
-        if cfg.linger_s > 0:
-            time.sleep(cfg.linger_s)
+        stats.drain_s = cfg.linger_s
+        if cfg.speed is None and stats.matched and checkpoints:
+            stats.drain_s = max(cfg.linger_s, _drain_s(checkpoints, stats.published))
+        if stats.drain_s > 0:
+            time.sleep(stats.drain_s)
         for p in pubs.values():
             p.undeclare()

@@ -107,7 +107,8 @@ def test_stop_event_and_config_errors(motive_log, zenoh_endpoint):
     timer = threading.Timer(0.3, stop.set)
     timer.start()
     with open_session(listen=(zenoh_endpoint,)) as session:
-        stats = replay(ReplayConfig(log=log, speed=1.0, loop=True), stop_event=stop, session=session)
+        stats = replay(ReplayConfig(log=log, speed=1.0, loop=True, wait_subscriber_s=0.0), stop_event=stop,
+                       session=session)
     timer.cancel()
     assert 0.25 < stats.wall_s < 1.5 and 40 < stats.published < 400
     with pytest.raises(ValueError, match="holds no samples"):

@@ -17,6 +17,7 @@ from controllers.registry import LAWS
 from interfaces.zenoh_session import DEFAULT_LISTEN
 from tools.commands._progress import run_until_stopped
 from tools.commands.record import add_zenoh_arguments, zenoh_endpoints
+from tools.replay import DEFAULT_WAIT_SUBSCRIBER_S
 
 LAW_NAMES = tuple(LAWS)
 
@@ -53,7 +54,9 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("log", type=Path, metavar="LOG", help="mocap log (.mcap)")
     p.add_argument("--speed", type=_speed, default=1.0, metavar="S|max",
-                   help="speed factor (default 1 = original timing) or 'max' (as fast as possible, nothing dropped)")
+                   help="speed factor (default 1 = original timing) or 'max' (as fast as possible; publishers block "
+                   "instead of dropping, so every sample reaches a subscriber that matched before the start: see "
+                   "--wait-subscriber)")
     add_zenoh_arguments(p, "listen")
     p.add_argument("--loop", action="store_true", help="start over at the end (until Ctrl-C, or --loops)")
     p.add_argument("--loops", type=int, default=None, metavar="N", help="with --loop: stop after N passes")
@@ -61,8 +64,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("--end", type=_seconds, default=None, metavar="T", help="window end [s from the log start]")
     p.add_argument("--body", action="append", default=None, metavar="OLD=NEW",
                    help="rename a body (repeatable); with --offline / --lockstep: NAME, the mocap body to replay")
-    p.add_argument("--wait-subscriber", type=_seconds, default=0.0, metavar="S",
-                   help="wait up to S seconds for a subscriber before starting (default: start at once)")
+    p.add_argument("--wait-subscriber", type=_seconds, default=None, metavar="S",
+                   help=f"before the first sample, wait up to S seconds (default {DEFAULT_WAIT_SUBSCRIBER_S:g}) for a "
+                   "subscriber to match every body, or one body and no other for 0.5 s; then start, and report "
+                   "the wait and any body nobody subscribed to (0 = start at once)")
+    p.add_argument("--no-wait-subscriber", action="store_true",
+                   help="start at once (samples published before a subscriber matches are lost to it)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     off = p.add_argument_group(
         "offline controller replay (--offline)",
@@ -119,7 +126,7 @@ def offline_handler(args: argparse.Namespace) -> int:
 
     online = [name for name, used in (
         ("--speed", args.speed != 1.0), ("--loop", args.loop), ("--loops", args.loops is not None),
-        ("--wait-subscriber", bool(args.wait_subscriber)),
+        ("--wait-subscriber", args.wait_subscriber is not None), ("--no-wait-subscriber", args.no_wait_subscriber),
         ("--zenoh-connect/--zenoh-listen/--zenoh-config",
          bool(args.zenoh_connect or args.zenoh_listen or args.zenoh_config))) if used]
     if online:
@@ -144,7 +151,8 @@ def lockstep_handler(args: argparse.Namespace) -> int:
                          "consumer of the published log)")
     timed = [name for name, used in (
         ("--speed", args.speed != 1.0), ("--loop", args.loop), ("--loops", args.loops is not None),
-        ("--wait-subscriber", bool(args.wait_subscriber))) if used]
+        ("--wait-subscriber", args.wait_subscriber is not None),
+        ("--no-wait-subscriber", args.no_wait_subscriber)) if used]
     if timed:
         verb = "does" if len(timed) == 1 else "do"
         raise ValueError(f"{', '.join(timed)} {verb} not apply with --lockstep (the consumer's ticks set the pace, "
@@ -172,6 +180,10 @@ def publish_handler(args: argparse.Namespace) -> int:
 
     if args.loops is not None and not args.loop:
         raise ValueError("--loops needs --loop")
+    if args.no_wait_subscriber and args.wait_subscriber is not None:
+        raise ValueError("--wait-subscriber and --no-wait-subscriber exclude each other")
+    wait_s = 0.0 if args.no_wait_subscriber else (
+        DEFAULT_WAIT_SUBSCRIBER_S if args.wait_subscriber is None else args.wait_subscriber)
     listen, connect = zenoh_endpoints(args, DEFAULT_LISTEN)
     cfg = ReplayConfig(
         log=args.log,
@@ -184,7 +196,7 @@ def publish_handler(args: argparse.Namespace) -> int:
         start_s=args.start,
         end_s=args.end,
         rename=parse_renames(args.body),
-        wait_subscriber_s=args.wait_subscriber,
+        wait_subscriber_s=wait_s,
     )
     stats = run_until_stopped(replay, cfg, quiet=args.quiet)
     speed = "max" if cfg.speed is None else f"{cfg.speed:g}x"
@@ -196,7 +208,13 @@ def publish_handler(args: argparse.Namespace) -> int:
         line += f"; timing error p50 {t['p50']:.3f} ms, p99 {t['p99']:.3f} ms, max {t['max']:.3f} ms"
     if stats.log_truncated:
         line += " (log was truncated: replayed what it holds)"
-    if not stats.matched:
-        line += " (no subscriber matched before the start)"
     print(line)
+    if stats.wait_timeout_s > 0 and stats.matched:
+        print(f"subscriber matched after {stats.waited_s:.2f} s", file=sys.stderr)
+    if not stats.matched:
+        print(f"warning: no subscriber matched within {stats.wait_timeout_s:g} s: started anyway, so a subscriber "
+              "that joined later missed the samples before it matched", file=sys.stderr)
+    elif stats.unmatched:
+        print(f"warning: no subscriber for {', '.join(stats.unmatched)} when the replay started (waited "
+              f"{stats.waited_s:.2f} s)", file=sys.stderr)
     return 0
