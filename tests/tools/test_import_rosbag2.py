@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from tools.importers import ImportConfig, import_file
 from tools.importers.detect import detect_format
-from tools.importers.rosbag2 import body_name_from_topic
+from tools.importers.rosbag import body_name_from_topic
 from tools.mocap_log import read_mocap_log
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
@@ -112,7 +112,7 @@ def test_bag_without_pose_topics(tmp_path):
     with Writer(bag, version=9) as w:
         c = w.add_connection("/chatter", "std_msgs/msg/String", typestore=TS)
         w.write(c, 1, TS.serialize_cdr(TS.types["std_msgs/msg/String"](data="x"), "std_msgs/msg/String"))
-    with pytest.raises(ValueError, match=r"no geometry_msgs/msg/PoseStamped topics \(found /chatter"):
+    with pytest.raises(ValueError, match=r"no pose topics \(found /chatter"):
         import_file(ImportConfig(bag, tmp_path / "o.mcap"))
 
 

@@ -5,11 +5,21 @@ Layout of an export, as Motive writes it (format versions 1.2x):
 1. a metadata row of name/value pairs: ``Format Version, 1.23, Take Name, ..., Capture Frame Rate, 240, Export
    Frame Rate, 240, Capture Start Time, ..., Rotation Type, Quaternion, Length Units, Millimeters, Coordinate Space,
    Global``;
-2. header rows found by their label (in one of the first two cells), not by line number: ``Type`` (``Rigid Body``,
-   ``Rigid Body Marker``, ``Marker``, ...), ``Name``, ``ID``, an unlabelled row naming the quantity (``Rotation``,
-   ``Position``, ``Mean Marker Error``, ``Marker Quality``), and the axis row
-   ``Frame, Time (Seconds), X, Y, Z, W, ...``;
+2. header rows found by their label, or by their content when Motive 1.21 left them unlabelled
+   (``tools.importers.motive_header``): ``Type`` (``Rigid Body``, ``Rigid Body Marker``, ``Marker``, ...),
+   ``Name``, ``ID``, a row naming the quantity (``Rotation``, ``Position``, ``Mean Marker Error``,
+   ``Marker Quality``), and the axis row ``Frame, Time (Seconds), X, Y, Z, W, ...``;
 3. one row per frame. An occluded rigid body has blank cells: it becomes an untracked sample (a gap).
+
+Timing: the capture time of a frame is ``Frame / Export Frame Rate`` (exact), not the ``Time`` column, which some
+exports round to milliseconds (8, 8, 9 ms steps at 120 Hz); the Time column is used, with a warning, only when it
+does not follow the frame numbers to within its rounding. The absolute time base is ``Capture Start Time`` in any
+locale (``tools.importers.start_time``), or ``start_time_ns`` (``--start-time``).
+
+Truncation: the header's ``Total Exported Frames`` is checked against the frames read, and a last line without its
+line end is a torn line. A truncated export is refused by default: a CSV export can be made again from the take,
+and a half flight replayed as if whole misleads more than an error does; ``allow_truncated``
+(``--allow-truncated``) imports the complete frames with a warning giving the count.
 
 Only ``Rigid Body`` Rotation/Position columns are used; every other column (markers, marker error, quality, bones)
 is ignored. Rotation types: ``Quaternion`` (columns X, Y, Z, W) or Euler angles in degrees named by their order
@@ -23,20 +33,29 @@ from __future__ import annotations
 
 import csv
 import math
-from datetime import datetime
 from pathlib import Path
 
 from interfaces.frames import MocapFrame, Quat, quat_from_axis_angle, quat_multiply, quat_normalize
 from tools.importers import BodyNamer, ImportedLog
+from tools.importers.motive_header import (
+    EULER_ORDERS,
+    LENGTH_UNITS_M,
+    MotiveMeta,
+    parse_meta,
+    read_header_rows,
+    rigid_body_columns,
+)
+from tools.importers.start_time import parse_capture_start
+from tools.importers.textfile import DEFAULT_ENCODING, LineTracker
 from tools.mocap_log import MocapRecord
 
-EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
-LENGTH_UNITS_M = {"meters": 1.0, "meter": 1.0, "m": 1.0, "centimeters": 0.01, "cm": 0.01, "millimeters": 0.001,
-                  "mm": 0.001}
+__all__ = ["EULER_ORDERS", "LENGTH_UNITS_M", "quat_from_motive_euler", "read_motive_csv"]
+
 UNIT_TOLERANCE = 1e-2
 """Largest | |q| - 1 | accepted from a file (Motive writes 6 decimals); the quaternion is then normalised."""
+TIME_COLUMN_TOLERANCE_S = 0.5e-3 + 1e-9
+"""Largest | Time - Frame / Export Frame Rate | of a Time column rounded to milliseconds (or finer)."""
 _AXIS_UNIT = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
-_START_TIME_FORMATS = ("%Y-%m-%d %I.%M.%S.%f %p", "%Y-%m-%d %I.%M.%S %p", "%Y-%m-%d %H.%M.%S.%f", "%Y-%m-%d %H.%M.%S")
 
 
 def quat_from_motive_euler(order: str, angles_rad: dict[str, float]) -> Quat:
@@ -57,162 +76,95 @@ class _Err:
         return ValueError(f"{self.path.name}: {where}: {msg}")
 
 
-def _label(row: list[str]) -> str:
-    for cell in row[:2]:
-        if cell.strip():
-            return cell.strip()
-    return ""
-
-
-def _parse_start_time(value: str) -> int | None:
-    for fmt in _START_TIME_FORMATS:
-        try:
-            dt = datetime.strptime(value.strip(), fmt)  # local time of the capture host, as Motive wrote it
-        except ValueError:
-            continue
-        return int(dt.replace(microsecond=0).timestamp()) * 1_000_000_000 + dt.microsecond * 1000
-    return None
-
-
-class _Body:
-    __slots__ = ("name", "rot", "pos", "first_col")
-
-    def __init__(self, name: str, first_col: int) -> None:
-        self.name = name
-        self.rot: dict[str, int] = {}
-        self.pos: dict[str, int] = {}
-        self.first_col = first_col
-
-
-def read_motive_csv(path: str | Path, *, up: str = "y", rename=()) -> ImportedLog:
+def read_motive_csv(path: str | Path, *, up: str = "y", rename=(), start_time_ns: int | None = None,
+                    allow_truncated: bool = False, encoding: str = DEFAULT_ENCODING) -> ImportedLog:
     path = Path(path)
     err = _Err(path)
     if up not in ("y", "z"):
         raise ValueError(f"up axis {up!r} must be y or z")
     frame = MocapFrame("yup" if up == "y" else "zup")
-    to_ned = frame.to_ned
-    with open(path, newline="", encoding="utf-8-sig") as f:
-        reader = csv.reader(f)
-        try:
-            return _read(reader, path, err, frame, to_ned, up, rename)
-        except csv.Error as exc:
-            raise err(reader.line_num, None, f"malformed CSV ({exc})") from None
-        except UnicodeDecodeError as exc:
-            raise err(reader.line_num, None, f"not UTF-8 text ({exc.reason})") from None
+    lines = LineTracker(path, encoding)
+    reader = csv.reader(lines)
+    try:
+        meta, rows, plan = _read_header(reader, err, rename)
+        frames = _read_frames(reader, lines, err, meta, plan, rows["Frame"][1])
+    except csv.Error as exc:
+        raise err(reader.line_num, None, f"malformed CSV ({exc})") from None
+    if not frames.rows:
+        raise err(rows["Frame"][0], None, "no data rows after the header")
+    warnings = _check_truncation(path, meta, frames, allow_truncated)
+    t_rel_ns, time_source, w = _frame_times(meta, frames)
+    warnings += w
+    if start_time_ns is None:
+        start_time_ns, w_start = parse_capture_start(meta.values.get("Capture Start Time", ""))
+        start_time_ns = start_time_ns or 0
+        if w_start:
+            warnings.append(w_start)
+    records, line_of = _records(frames, t_rel_ns, start_time_ns, frame, meta, plan, err)
+    metadata = {
+        "motive_format_version": meta.values.get("Format Version", ""),
+        "motive_take_name": meta.values.get("Take Name", ""),
+        "motive_capture_frame_rate": meta.values.get("Capture Frame Rate", ""),
+        "motive_export_frame_rate": meta.values.get("Export Frame Rate", ""),
+        "motive_capture_start_time": meta.values.get("Capture Start Time", ""),
+        "motive_total_exported_frames": meta.values.get("Total Exported Frames", ""),
+        "motive_rotation_type": meta.rotation_type,
+        "motive_length_units": meta.units,
+        "motive_coordinate_space": meta.space,
+        "up_axis": up,
+        "time_source": time_source,
+        "frame_mapping": f"MocapFrame({frame.source!r}) -> NED/FRD",
+    }
+    return ImportedLog(records, metadata, dict(plan.namer.mapping), warnings=warnings,
+                       where=lambda i: f"{path.name}: line {line_of[i]}")
 
 
-def _read(reader, path: Path, err: _Err, frame: MocapFrame, to_ned, up: str, rename) -> ImportedLog:
-    # --- metadata row
-    meta_row: list[str] | None = None
-    for row in reader:
-        if any(c.strip() for c in row):
-            meta_row = row
-            break
+class _Plan:
+    def __init__(self, namer: BodyNamer, bodies: list[tuple[str, str, list[int]]]) -> None:
+        self.namer = namer
+        self.bodies = bodies
+        self.max_col = max(c for _, _, cols in bodies for c in cols)
+
+
+def _read_header(reader, err: _Err, rename) -> tuple[MotiveMeta, dict, _Plan]:
+    meta_row = next((row for row in reader if any(c.strip() for c in row)), None)
     if meta_row is None:
         raise err(1, None, "empty file")
-    meta_line = reader.line_num
-    if meta_row[0].strip() != "Format Version":
-        raise err(meta_line, 1, f"expected 'Format Version' (a Motive CSV exported with header information), "
-                                f"found {meta_row[0]!r}")
-    meta: dict[str, str] = {}
-    meta_col: dict[str, int] = {}
-    for i in range(0, len(meta_row) - 1, 2):
-        key = meta_row[i].strip()
-        if key:
-            meta[key] = meta_row[i + 1].strip()
-            meta_col[key] = i + 2
-    rotation_type = meta.get("Rotation Type", "Quaternion")
-    if rotation_type != "Quaternion" and rotation_type.upper() not in EULER_ORDERS:
-        raise err(meta_line, meta_col.get("Rotation Type"),
-                  f"Rotation Type {rotation_type!r} is not Quaternion or one of {', '.join(EULER_ORDERS)}")
-    euler = None if rotation_type == "Quaternion" else rotation_type.upper()
-    units = meta.get("Length Units", "Meters")
-    scale = LENGTH_UNITS_M.get(units.strip().lower())
-    if scale is None:
-        raise err(meta_line, meta_col.get("Length Units"),
-                  f"Length Units {units!r} is not Meters, Centimeters or Millimeters")
-    space = meta.get("Coordinate Space", "Global")
-    if space.lower() != "global":
-        raise err(meta_line, meta_col.get("Coordinate Space"),
-                  f"Coordinate Space {space!r}: only Global exports hold world poses (export with World/Global)")
-    t_base_ns = _parse_start_time(meta.get("Capture Start Time", "")) or 0
-
-    # --- header rows, by label
-    rows: dict[str, tuple[int, list[str]]] = {}
-    quantity: tuple[int, list[str]] | None = None
-    for row in reader:
-        label = _label(row)
-        if label == "Frame":
-            rows["Frame"] = (reader.line_num, row)
-            break
-        if label in ("Type", "Name", "ID"):
-            rows[label] = (reader.line_num, row)
-        elif not label and any(c.strip() in ("Position", "Rotation") for c in row):
-            quantity = (reader.line_num, row)
-        elif label and _is_number(row[0]):
-            raise err(reader.line_num, 1, "data before the 'Frame, Time' header row")
-    for need in ("Type", "Name", "Frame"):
-        if need not in rows:
-            raise err(reader.line_num, None, f"no {need!r} header row (Motive CSV header rows: Type, Name, ID, "
-                                             "Rotation/Position, Frame/Time)")
-    if quantity is None:
-        raise err(rows["Frame"][0], None, "no Rotation/Position header row above the 'Frame' row")
-    types, names, quantities, axes = rows["Type"][1], rows["Name"][1], quantity[1], rows["Frame"][1]
-    axis_line = rows["Frame"][0]
-    if len(axes) < 2 or not axes[1].strip().startswith("Time"):
-        raise err(axis_line, 2, f"expected 'Time (Seconds)', found {axes[1] if len(axes) > 1 else ''!r}")
-
-    def cell(r: list[str], c: int) -> str:
-        return r[c].strip() if c < len(r) else ""
-
-    bodies: dict[str, _Body] = {}
-    for c in range(2, len(axes)):
-        if cell(types, c) != "Rigid Body":
-            continue
-        q_name = cell(quantities, c)
-        axis = cell(axes, c).upper()
-        if q_name not in ("Rotation", "Position"):
-            continue  # Mean Marker Error, Marker Quality, ...
-        name = cell(names, c)
-        if not name:
-            raise err(rows["Name"][0], c + 1, "rigid body column without a name")
-        b = bodies.get(name)
-        if b is None:
-            b = bodies[name] = _Body(name, c + 1)
-        target = b.rot if q_name == "Rotation" else b.pos
-        allowed = "XYZ" if q_name == "Position" or euler else "XYZW"
-        if axis not in allowed or len(axis) != 1:
-            raise err(axis_line, c + 1, f"rigid body {name!r} {q_name} axis {cell(axes, c)!r} is not one of "
-                                        f"{', '.join(allowed)}")
-        if axis in target:
-            raise err(axis_line, c + 1, f"rigid body {name!r} has two {q_name} {axis} columns")
-        target[axis] = c
-    if not bodies:
-        raise err(rows["Type"][0], None, "no Rigid Body columns (export with Rigid Bodies on)")
-    rot_axes = "XYZ" if euler else "XYZW"
-    for b in bodies.values():
-        for q_name, target, wanted in (("Rotation", b.rot, rot_axes), ("Position", b.pos, "XYZ")):
-            missing = [a for a in wanted if a not in target]
-            if missing:
-                raise err(axis_line, b.first_col, f"rigid body {b.name!r} has no {q_name} {'/'.join(missing)} "
-                                                  f"column (Rotation Type {rotation_type})")
-
+    meta = parse_meta(meta_row, reader.line_num, err)
+    rows = read_header_rows(reader, err)
+    rot_axes = "XYZ" if meta.euler else "XYZW"
     namer = BodyNamer(rename)
-    plan = []
-    for b in bodies.values():
+    bodies = []
+    for b in rigid_body_columns(rows, meta, err):
         cols = [b.pos["X"], b.pos["Y"], b.pos["Z"]] + [b.rot[a] for a in rot_axes]
-        plan.append((namer(b.name), b.name, cols))
+        bodies.append((namer(b.name), b.name, cols))
     namer.check_unused()
+    return meta, rows, _Plan(namer, bodies)
 
-    # --- data rows
-    records: list[MocapRecord] = []
-    append = records.append
-    deg = math.pi / 180.0
-    max_col = max(c for _, _, cols in plan for c in cols)
+
+class _Frames:
+    """The data rows as read: (line, frame number, Time cell as a float, the row's cells)."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[int, int, float, list[str]]] = []
+        self.torn_line: int | None = None
+        self.torn_col: int | None = None
+
+
+def _read_frames(reader, lines: LineTracker, err: _Err, meta: MotiveMeta, plan: _Plan, axes: list[str]) -> _Frames:
+    out = _Frames()
+    n_cols = len(axes)
     for row in reader:
         line = reader.line_num
         if not row or not any(c.strip() for c in row):
             continue
+        if not lines.last_line_complete:
+            # The file ends inside this line. Keep it only if it is whole and the header does not say more
+            # frames were exported than this one completes (then the decision is _check_truncation's).
+            expected = meta.int_value("Total Exported Frames")
+            if len(row) < n_cols or (expected is not None and len(out.rows) + 1 < expected):
+                out.torn_line, out.torn_col = line, len(row)
+                break
         try:
             seq = int(row[0])
         except ValueError:
@@ -223,30 +175,64 @@ def _read(reader, path: Path, err: _Err, frame: MocapFrame, to_ned, up: str, ren
             raise err(line, 2, f"time {row[1]!r} is not a number") from None
         if not math.isfinite(t_s):
             raise err(line, 2, f"time {row[1] if len(row) > 1 else ''!r} is not a finite number")
-        t_ns = t_base_ns + round(t_s * 1e9)
-        if len(row) <= max_col:
-            row = row + [""] * (max_col + 1 - len(row))
-        for body, src, cols in plan:
+        if len(row) <= plan.max_col:
+            row = row + [""] * (plan.max_col + 1 - len(row))
+        out.rows.append((line, seq, t_s, row))
+    return out
+
+
+def _check_truncation(path: Path, meta: MotiveMeta, frames: _Frames, allow: bool) -> list[str]:
+    expected = meta.int_value("Total Exported Frames")
+    got = len(frames.rows)
+    torn = "" if frames.torn_line is None else f", line {frames.torn_line} cut after {frames.torn_col} cells"
+    if expected is not None and got > expected:
+        return [f"{got} frames read, more than the {expected} of the header's Total Exported Frames"]
+    if frames.torn_line is None and (expected is None or got == expected):
+        return []
+    what = f"{got} of the {expected} frames the header announces (Total Exported Frames)" if expected is not None \
+        else f"{got} frames"
+    if not allow:
+        raise ValueError(f"{path.name}: truncated export: {what}{torn}; export it again from the take, or pass "
+                         f"--allow-truncated to import the {got} complete frames")
+    return [f"truncated export: imported {what}{torn}"]
+
+
+def _frame_times(meta: MotiveMeta, frames: _Frames) -> tuple[list[int], str, list[str]]:
+    """Relative capture times [ns]: Frame / Export Frame Rate when the Time column follows it, else Time."""
+    rate = meta.float_value("Export Frame Rate")
+    col = [round(t * 1e9) for _, _, t, _ in frames.rows]
+    if rate is None:
+        return col, "Time column", ["no Export Frame Rate in the header: times from the Time column as written"]
+    f0, t0 = frames.rows[0][1], frames.rows[0][2]
+    # The Time column counts from frame 0 (frame 72210 at 100 Hz is 722.1 s) or from the first exported frame.
+    offset = 0.0 if abs(f0 / rate - t0) <= TIME_COLUMN_TOLERANCE_S else t0 - f0 / rate
+    for line, f, t, _ in frames.rows:
+        if abs(offset + f / rate - t) > TIME_COLUMN_TOLERANCE_S:
+            return col, "Time column", [
+                f"line {line}: Time {t!r} does not follow Frame {f} / Export Frame Rate {rate:g} (off by "
+                f"{(t - offset - f / rate) * 1e3:.3f} ms): times from the Time column as written"]
+    return [round((offset + f / rate) * 1e9) for _, f, _, _ in frames.rows], "Frame / Export Frame Rate", []
+
+
+def _records(frames: _Frames, t_rel_ns: list[int], t_base_ns: int, frame: MocapFrame, meta: MotiveMeta,
+             plan: _Plan, err: _Err) -> tuple[list[MocapRecord], list[int]]:
+    records: list[MocapRecord] = []
+    line_of: list[int] = []
+    deg = math.pi / 180.0
+    scale, euler, to_ned = meta.scale, meta.euler, frame.to_ned
+    for (line, seq, _t, row), t_rel in zip(frames.rows, t_rel_ns, strict=True):
+        t_ns = t_base_ns + t_rel
+        for body, src, cols in plan.bodies:
+            line_of.append(line)
             cells = [row[c].strip() for c in cols]
             empty = [not v for v in cells]
             if all(empty):
-                append(MocapRecord(body, seq, t_ns, t_ns, t_ns, False, None, None))
+                records.append(MocapRecord(body, seq, t_ns, t_ns, t_ns, False, None, None))
                 continue
             if any(empty):
                 c = cols[empty.index(True)]
                 raise err(line, c + 1, f"rigid body {src!r}: blank cell while the frame's other cells are filled")
-            try:
-                v = [float(x) for x in cells]
-            except ValueError:
-                for x, c in zip(cells, cols, strict=True):
-                    try:
-                        float(x)
-                    except ValueError:
-                        raise err(line, c + 1, f"rigid body {src!r}: {x!r} is not a number") from None
-                raise
-            for x, c in zip(v, cols, strict=True):
-                if not math.isfinite(x):
-                    raise err(line, c + 1, f"rigid body {src!r}: {x!r} is not finite")
+            v = _numbers(cells, cols, line, src, err)
             p = (v[0] * scale, v[1] * scale, v[2] * scale)
             if euler:
                 q = quat_from_motive_euler(euler, {"X": v[3] * deg, "Y": v[4] * deg, "Z": v[5] * deg})
@@ -257,27 +243,18 @@ def _read(reader, path: Path, err: _Err, frame: MocapFrame, to_ned, up: str, ren
                     raise err(line, cols[3] + 1, f"rigid body {src!r}: quaternion norm {n:.6g} is not 1")
                 q = quat_normalize(q)
             p_ned, q_ned = to_ned(p, q)
-            append(MocapRecord(body, seq, t_ns, t_ns, t_ns, True, p_ned, q_ned))
-    if not records:
-        raise err(axis_line, None, "no data rows after the header")
-    metadata = {
-        "motive_format_version": meta.get("Format Version", ""),
-        "motive_take_name": meta.get("Take Name", ""),
-        "motive_capture_frame_rate": meta.get("Capture Frame Rate", ""),
-        "motive_export_frame_rate": meta.get("Export Frame Rate", ""),
-        "motive_capture_start_time": meta.get("Capture Start Time", ""),
-        "motive_rotation_type": rotation_type,
-        "motive_length_units": units,
-        "motive_coordinate_space": space,
-        "up_axis": up,
-        "frame_mapping": f"MocapFrame({frame.source!r}) -> NED/FRD",
-    }
-    return ImportedLog(records, metadata, dict(namer.mapping))
+            records.append(MocapRecord(body, seq, t_ns, t_ns, t_ns, True, p_ned, q_ned))
+    return records, line_of
 
 
-def _is_number(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return False
-    return True
+def _numbers(cells: list[str], cols: list[int], line: int, src: str, err: _Err) -> list[float]:
+    out = []
+    for x, c in zip(cells, cols, strict=True):
+        try:
+            v = float(x)
+        except ValueError:
+            raise err(line, c + 1, f"rigid body {src!r}: {x!r} is not a number") from None
+        if not math.isfinite(v):
+            raise err(line, c + 1, f"rigid body {src!r}: {x!r} is not finite")
+        out.append(v)
+    return out
