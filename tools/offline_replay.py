@@ -648,7 +648,7 @@ def _replay_mocap(path: Path, messages: list, truncated: bool, controller: str, 
     bodies = list(dict.fromkeys(r.body for r in records))
     if body is None:
         if len(bodies) > 1:
-            raise ValueError(f"{path}: the log has several bodies ({', '.join(bodies)}): choose one with body")
+            raise ValueError(f"{path}: the log has several bodies ({', '.join(bodies)}): choose one with --body NAME")
         body = bodies[0]
     elif body not in bodies:
         raise ValueError(f"{path}: no body {body!r} in the log (bodies: {', '.join(bodies)})")

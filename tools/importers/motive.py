@@ -47,6 +47,7 @@ from tools.importers.motive_header import (
 )
 from tools.importers.start_time import parse_capture_start
 from tools.importers.textfile import DEFAULT_ENCODING, LineTracker
+from tools.importers.timeline import T_MAX_NS, beyond_range
 from tools.mocap_log import MocapRecord
 
 __all__ = ["EULER_ORDERS", "LENGTH_UNITS_M", "quat_from_motive_euler", "read_motive_csv"]
@@ -175,6 +176,8 @@ def _read_frames(reader, lines: LineTracker, err: _Err, meta: MotiveMeta, plan: 
             raise err(line, 2, f"time {row[1]!r} is not a number") from None
         if not math.isfinite(t_s):
             raise err(line, 2, f"time {row[1] if len(row) > 1 else ''!r} is not a finite number")
+        if abs(t_s) > T_MAX_NS / 1e9 or abs(seq) > 2**62:
+            raise err(line, 2, beyond_range(t_s))
         if len(row) <= plan.max_col:
             row = row + [""] * (plan.max_col + 1 - len(row))
         out.rows.append((line, seq, t_s, row))

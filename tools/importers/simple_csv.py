@@ -18,6 +18,7 @@ from pathlib import Path
 from interfaces.frames import quat_normalize
 from tools.importers import BodyNamer, ImportedLog
 from tools.importers.textfile import DEFAULT_ENCODING, text_lines
+from tools.importers.timeline import T_MAX_NS, beyond_range
 from tools.mocap_log import MocapRecord
 
 COLUMNS = ("t", "x", "y", "z", "qw", "qx", "qy", "qz")
@@ -78,6 +79,8 @@ def read_simple_csv(path: str | Path, *, rename=(), start_time_ns: int | None = 
                 vals[name] = x
             if vals["t"] is None:
                 raise err(line, index["t"] + 1, "empty time")
+            if abs(vals["t"]) > T_MAX_NS / 1e9:
+                raise err(line, None, beyond_range(vals["t"]))
             t_ns = round(vals["t"] * 1e9)
             line_of.append(line)
             n = seq.get(body, 0)

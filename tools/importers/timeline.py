@@ -18,6 +18,12 @@ from tools.mocap_log import MocapRecord
 T_MAX_NS = 2**63 - 1
 
 
+def beyond_range(t_s: float) -> str:
+    """The message for a time a log cannot hold."""
+    return (f"time {t_s:.6g} s is beyond what a log holds (int64 nanoseconds: {T_MAX_NS / 1e9:.4g} s, the year "
+            "2262); are the times in milliseconds or microseconds?")
+
+
 def shift_to_valid_range(records: list[MocapRecord],
                          where: Callable[[int], str]) -> tuple[list[MocapRecord], str | None]:
     """Records with capture/receive times shifted so that none is negative; error if any is beyond ``T_MAX_NS``."""
@@ -28,8 +34,7 @@ def shift_to_valid_range(records: list[MocapRecord],
     hi = max(records[hi_i].t_capture_ns, records[hi_i].t_receive_ns)
     shift = -lo if lo < 0 else 0
     if hi + shift > T_MAX_NS:
-        raise ValueError(f"{where(hi_i)}: time {hi / 1e9:.6g} s is beyond what a log holds (int64 nanoseconds: "
-                         f"{T_MAX_NS / 1e9:.4g} s, the year 2262); are the times in milliseconds or microseconds?")
+        raise ValueError(f"{where(hi_i)}: {beyond_range(hi / 1e9)}")
     if not shift:
         return records, None
     out = [replace(r, t_capture_ns=r.t_capture_ns + shift, t_publish_ns=r.t_publish_ns + shift,
