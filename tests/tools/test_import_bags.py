@@ -173,7 +173,7 @@ def test_ros2_mcap_mocap4r2_rigid_bodies(tmp_path):
 
 def test_mcap_bag_cut_short_by_a_killed_recorder(tmp_path):
     bag = tmp_path / "bag"
-    _mocap4r2_bag(bag, n=16000)
+    _mocap4r2_bag(bag, n=5000)  # two 1 MB chunks and a part: the tear loses only the chunk it cuts
     (bag / "metadata.yaml").unlink()  # the recorder writes it when it closes
     mcap_file = next(bag.glob("*.mcap"))
     data = mcap_file.read_bytes()
@@ -184,7 +184,7 @@ def test_mcap_bag_cut_short_by_a_killed_recorder(tmp_path):
     assert "warning: the bag ends inside a record" in r.stderr and "killed" in r.stderr
     got = _by_body(tmp_path / "o.mcap")
     n = len(got["lead"])
-    assert 4000 < n < 16000 and len(got["wing"]) == n
+    assert 1000 < n < 5000 and len(got["wing"]) == n
     assert f"imported the {2 * n} samples before the tear" in r.stderr
     _check(got["lead"], 0, n=n)
 
