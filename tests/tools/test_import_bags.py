@@ -177,7 +177,7 @@ def test_mcap_bag_cut_short_by_a_killed_recorder(tmp_path):
     (bag / "metadata.yaml").unlink()  # the recorder writes it when it closes
     mcap_file = next(bag.glob("*.mcap"))
     data = mcap_file.read_bytes()
-    mcap_file.write_bytes(data[: int(len(data) * 0.6)])
+    mcap_file.write_bytes(data[: int(len(data) * 0.85)])
     r = subprocess.run([sys.executable, "-m", "tools.cli", "import", str(bag), "--out", str(tmp_path / "o.mcap")],
                        cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
@@ -187,6 +187,10 @@ def test_mcap_bag_cut_short_by_a_killed_recorder(tmp_path):
     assert 1000 < n < 5000 and len(got["wing"]) == n
     assert f"imported the {2 * n} samples before the tear" in r.stderr
     _check(got["lead"], 0, n=n)
+    mcap_file.write_bytes(data[: len(data) // 4])  # killed before the first chunk was whole
+    r = subprocess.run([sys.executable, "-m", "tools.cli", "import", str(bag), "--out", str(tmp_path / "p.mcap")],
+                       cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "Traceback" not in r.stderr and "ends inside its first chunk" in r.stderr
 
 
 def test_bag_recorded_in_motive_y_up_world(tmp_path):

@@ -78,6 +78,9 @@ def read_bag(path: str | Path, *, frame: str = "enu", rename=()) -> ImportedLog:
     for topic, msgtype, t_bag, n, msg in iter_bag(path, lambda t: t in POSE_TYPES, state):
         for name, parent, stamp, p, q in _poses(msgtype, msg):
             raw.append((topic, msgtype, t_bag, n, name, parent, stamp, (p.x, p.y, p.z), (q.x, q.y, q.z, q.w)))
+    if not raw and state["truncated"] and not state["topics"]:
+        raise ValueError(f"{path.name}: the bag ends inside its first chunk (a recorder killed before it wrote one "
+                         "whole): nothing readable")
     if not raw:
         found = ", ".join(f"{t} ({m})" for t, m in sorted(state["topics"].items())) or "no topics"
         raise ValueError(f"{path.name}: no pose topics (found {found}); pose topics are "
