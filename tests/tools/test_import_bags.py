@@ -227,3 +227,14 @@ def test_bag_without_pose_topics_and_frame_option_misuse(tmp_path):
     csv.write_text("t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n")
     with pytest.raises(ValueError, match="--frame applies to bags"):
         import_file(ImportConfig(csv, tmp_path / "o.mcap", frame="yup"))
+
+
+def test_sqlite3_bag_of_a_killed_recorder_without_metadata_yaml(tmp_path):
+    bag = tmp_path / "bag"
+    _mocap4r2_bag(bag, storage=StoragePlugin.SQLITE3)
+    (bag / "metadata.yaml").unlink()
+    result = import_file(ImportConfig(bag, tmp_path / "o.mcap"))
+    assert result.samples == 2 * N and any("no metadata.yaml" in w for w in result.warnings)
+    got = _by_body(tmp_path / "o.mcap")
+    _check(got["lead"], 0)
+    _check(got["wing"], 1)

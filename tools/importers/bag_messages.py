@@ -45,9 +45,13 @@ def bag_kind(path: Path) -> str:
 def iter_bag(path: Path, wanted: Callable[[str], bool], state: dict) -> Iterator[tuple[str, str, int, int, object]]:
     state.setdefault("truncated", False)
     state.setdefault("topics", {})
-    if bag_kind(path) == "mcap":
+    kind = bag_kind(path)
+    if kind == "mcap":
         files = sorted(path.glob("*.mcap")) if path.is_dir() else [path]
         yield from _iter_mcap(files, wanted, state)
+    elif kind == "sqlite3" and not (path if path.is_dir() else path.parent).joinpath("metadata.yaml").is_file():
+        state["unclosed"] = True
+        yield from _iter_sqlite(sorted(path.glob("*.db3")) if path.is_dir() else [path], wanted, state)
     else:
         yield from _iter_rosbags(path, wanted, state)
 
@@ -74,6 +78,38 @@ def _iter_rosbags(path: Path, wanted, state) -> Iterator[tuple[str, str, int, in
             raise ValueError(f"{path.name}: reading the bag failed ({exc.__class__.__name__}: {exc})") from None
     finally:
         reader.close()
+
+
+def _iter_sqlite(files: list[Path], wanted, state) -> Iterator[tuple[str, str, int, int, object]]:
+    """A sqlite3 bag whose recorder never wrote ``metadata.yaml`` (killed): the tables read directly."""
+    import sqlite3
+
+    typestore = get_typestore(Stores.LATEST)
+    counts: dict[str, int] = {}
+    for file in files:
+        try:
+            db = sqlite3.connect(f"file:{file}?mode=ro", uri=True)
+            topics = {i: (n, t, f) for i, n, t, f in db.execute(
+                "SELECT id, name, type, serialization_format FROM topics")}
+            has_defs = db.execute("SELECT name FROM sqlite_master WHERE name = 'message_definitions'").fetchone()
+            if has_defs:
+                for t, enc, text in db.execute(
+                        "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"):
+                    if wanted(t) and enc == "ros2msg" and text:
+                        register_schema(typestore, t, text)
+            state["topics"].update({n: t for n, t, _ in topics.values()})
+            ids = [i for i, (_, t, _) in topics.items() if wanted(t)]
+            rows = db.execute(f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN "
+                              f"({','.join('?' * len(ids))}) ORDER BY timestamp", ids) if ids else []
+            for topic_id, t_bag, data in rows:
+                name, msgtype, fmt = topics[topic_id]
+                if fmt != "cdr":
+                    raise ValueError(f"{file.name}: topic {name}: serialization format {fmt!r} is not cdr")
+                n = counts.get(name, 0)
+                counts[name] = n + 1
+                yield name, msgtype, int(t_bag), n, typestore.deserialize_cdr(bytes(data), msgtype)
+        except sqlite3.DatabaseError as exc:
+            raise ValueError(f"{file.name}: not a readable ROS 2 sqlite3 bag ({exc})") from None
 
 
 def register_schema(typestore, name: str, text: str) -> None:

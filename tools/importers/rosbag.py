@@ -112,6 +112,8 @@ def read_bag(path: str | Path, *, frame: str = "enu", rename=()) -> ImportedLog:
     if state["truncated"]:
         warnings.append(f"the bag ends inside a record ({state.get('torn_file', path.name)}: the recorder was "
                         f"killed before it closed the file): imported the {len(records)} samples before the tear")
+    if state.get("unclosed"):
+        warnings.append("the bag has no metadata.yaml (the recorder did not close it): read its database directly")
     metadata = {
         "rosbag_topics": ",".join(sorted({t for t, _ in body_of})),
         "frame_mapping": f"MocapFrame({frame!r}) -> NED/FRD (interfaces.frames)",
