@@ -145,3 +145,22 @@ def test_ten_minute_two_body_log_all_delivered_on_a_loaded_machine(tmp_path, zen
             p.wait()
     _assert_all_delivered(got, n)
     assert f"replayed {2 * n} samples" in res.stdout
+
+
+def test_consumer_of_one_body_starts_the_replay_after_the_grace(tmp_path, zenoh_endpoint):
+    """The offboard loop subscribes to its own body only: the replay must not sit out the whole time-out."""
+    from mocap_fixtures import Collector
+
+    from interfaces.zenoh_session import open_session
+    from tools.replay import MATCH_GRACE_S, ReplayConfig, replay
+
+    log = tmp_path / "two.mcap"
+    n = _two_body_log(log, 0.05, 120.0)
+    col = Collector()
+    with open_session(listen=(zenoh_endpoint,)) as session:
+        session.declare_subscriber("mocap/lead/pose", col)
+        stats = replay(ReplayConfig(log=log, speed=None, connect=(zenoh_endpoint,), wait_subscriber_s=30.0))
+        assert col.wait_for(n, 30.0)
+    assert stats.matched and stats.unmatched == ["follower"]
+    assert MATCH_GRACE_S * 0.9 < stats.waited_s < 10.0
+    assert len(col.items) == n and stats.published == 2 * n
