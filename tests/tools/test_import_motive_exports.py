@@ -238,3 +238,28 @@ def test_non_utf8_byte_names_its_line_and_encoding_option(tmp_path):
     src.write_bytes(deep.replace(b"Sch\xe4rfe", b"Scharfe"))
     r = _cli(str(src), "--out", str(tmp_path / "b.mcap"))
     assert r.returncode != 0 and "line 201, column 3: byte 0x93" in r.stderr
+
+
+def test_export_at_half_the_capture_rate_keeps_capture_frame_numbers(tmp_path):
+    """Captured at 240 Hz, exported at 120 Hz with the capture's frame numbers (0, 2, 4, ...): Frame / 240."""
+    src = tmp_path / "half.csv"
+    write_motive_csv(src, n_frames=60, rate_hz=240.0)
+
+    def every_other(lines):
+        out = []
+        for ln in lines:
+            if ln.startswith("Format Version"):
+                ln = ln.replace("Export Frame Rate,240.000000", "Export Frame Rate,120.000000").replace(
+                    "Total Exported Frames,60", "Total Exported Frames,30")
+            elif ln[:1].isdigit() and int(ln.split(",", 1)[0]) % 2:
+                continue
+            out.append(ln)
+        return out
+
+    _edit(src, every_other)
+    out = tmp_path / "o.mcap"
+    result = import_file(ImportConfig(src, out, start_time_ns=0))
+    assert result.warnings == [] and result.samples == 30
+    log = read_mocap_log(out)
+    assert log.metadata["pvtol.mocap_log"]["time_source"] == "Frame / Capture Frame Rate"
+    assert [r.t_capture_ns for r in log.records][:3] == [0, 8_333_333, 16_666_667]

@@ -11,10 +11,11 @@ Layout of an export, as Motive writes it (format versions 1.2x):
    ``Marker Quality``), and the axis row ``Frame, Time (Seconds), X, Y, Z, W, ...``;
 3. one row per frame. An occluded rigid body has blank cells: it becomes an untracked sample (a gap).
 
-Timing: the capture time of a frame is ``Frame / Export Frame Rate`` (exact), not the ``Time`` column, which some
-exports round to milliseconds (8, 8, 9 ms steps at 120 Hz); the Time column is used, with a warning, only when it
-does not follow the frame numbers to within its rounding. The absolute time base is ``Capture Start Time`` in any
-locale (``tools.importers.start_time``), or ``start_time_ns`` (``--start-time``).
+Timing: the capture time of a frame is ``Frame / Export Frame Rate`` (exact; ``Frame / Capture Frame Rate`` if
+the frame numbers are the capture's), not the ``Time`` column, which some exports round to milliseconds (8, 8, 9 ms
+steps at 120 Hz); the Time column is used, with a warning, only when it follows neither to within its rounding.
+The absolute time base is ``Capture Start Time`` in any locale (``tools.importers.start_time``), or
+``start_time_ns`` (``--start-time``).
 
 Truncation: the header's ``Total Exported Frames`` is checked against the frames read, and a last line without its
 line end is a torn line. A truncated export is refused by default: a CSV export can be made again from the take,
@@ -201,20 +202,32 @@ def _check_truncation(path: Path, meta: MotiveMeta, frames: _Frames, allow: bool
 
 
 def _frame_times(meta: MotiveMeta, frames: _Frames) -> tuple[list[int], str, list[str]]:
-    """Relative capture times [ns]: Frame / Export Frame Rate when the Time column follows it, else Time."""
-    rate = meta.float_value("Export Frame Rate")
+    """Relative capture times [ns]: Frame / Export Frame Rate when the Time column follows it, else Frame / Capture
+    Frame Rate (an export at a lower rate may keep the capture's frame numbers), else the Time column as written."""
     col = [round(t * 1e9) for _, _, t, _ in frames.rows]
-    if rate is None:
-        return col, "Time column", ["no Export Frame Rate in the header: times from the Time column as written"]
+    misfit = None
+    for key in ("Export Frame Rate", "Capture Frame Rate"):
+        rate = meta.float_value(key)
+        if rate is None:
+            continue
+        times, misfit_here = _times_from_frames(frames, rate, key)
+        if times is not None:
+            return times, f"Frame / {key}", []
+        misfit = misfit or misfit_here
+    if misfit is None:
+        return col, "Time column", ["no frame rate in the header: times from the Time column as written"]
+    return col, "Time column", [f"{misfit}: times from the Time column as written"]
+
+
+def _times_from_frames(frames: _Frames, rate: float, key: str) -> tuple[list[int] | None, str]:
     f0, t0 = frames.rows[0][1], frames.rows[0][2]
     # The Time column counts from frame 0 (frame 72210 at 100 Hz is 722.1 s) or from the first exported frame.
     offset = 0.0 if abs(f0 / rate - t0) <= TIME_COLUMN_TOLERANCE_S else t0 - f0 / rate
     for line, f, t, _ in frames.rows:
         if abs(offset + f / rate - t) > TIME_COLUMN_TOLERANCE_S:
-            return col, "Time column", [
-                f"line {line}: Time {t!r} does not follow Frame {f} / Export Frame Rate {rate:g} (off by "
-                f"{(t - offset - f / rate) * 1e3:.3f} ms): times from the Time column as written"]
-    return [round((offset + f / rate) * 1e9) for _, f, _, _ in frames.rows], "Frame / Export Frame Rate", []
+            return None, (f"line {line}: Time {t!r} does not follow Frame {f} / {key} {rate:g} (off by "
+                          f"{(t - offset - f / rate) * 1e3:.3f} ms)")
+    return [round((offset + f / rate) * 1e9) for _, f, _, _ in frames.rows], ""
 
 
 def _records(frames: _Frames, t_rel_ns: list[int], t_base_ns: int, frame: MocapFrame, meta: MotiveMeta,
