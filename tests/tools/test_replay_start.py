@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from conftest import free_tcp_port
 
 from interfaces.frames import quat_from_euler
 from tools.mocap_log import MocapLogWriter, MocapRecord
@@ -64,6 +64,12 @@ def _two_body_log(path: Path, minutes: float, rate_hz: float) -> int:
                 q = quat_from_euler(0.0, 0.05 * k, 1e-3 * i)
                 w.write(MocapRecord(body, i, t, t, t, True, (1e-4 * i, float(k), -1.0), q))
     return n
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def _env() -> dict:
