@@ -126,6 +126,9 @@ class _Plan:
         self.namer = namer
         self.bodies = bodies
         self.max_col = max(c for _, _, cols in bodies for c in cols)
+        self.needed = sorted({c for _, _, cols in bodies for c in cols})
+        """Columns kept per frame (a long export's marker columns would otherwise be held in memory)."""
+        self.pos = {c: i for i, c in enumerate(self.needed)}
 
 
 def _read_header(reader, err: _Err, rename) -> tuple[MotiveMeta, dict, _Plan]:
@@ -145,7 +148,7 @@ def _read_header(reader, err: _Err, rename) -> tuple[MotiveMeta, dict, _Plan]:
 
 
 class _Frames:
-    """The data rows as read: (line, frame number, Time cell as a float, the row's cells)."""
+    """The data rows as read: (line, frame number, Time cell as a float, the cells of ``_Plan.needed``)."""
 
     def __init__(self) -> None:
         self.rows: list[tuple[int, int, float, list[str]]] = []
@@ -181,7 +184,7 @@ def _read_frames(reader, lines: LineTracker, err: _Err, meta: MotiveMeta, plan: 
             raise err(line, 2, beyond_range(t_s))
         if len(row) <= plan.max_col:
             row = row + [""] * (plan.max_col + 1 - len(row))
-        out.rows.append((line, seq, t_s, row))
+        out.rows.append((line, seq, t_s, [row[c] for c in plan.needed]))
     return out
 
 
@@ -240,7 +243,7 @@ def _records(frames: _Frames, t_rel_ns: list[int], t_base_ns: int, frame: MocapF
         t_ns = t_base_ns + t_rel
         for body, src, cols in plan.bodies:
             line_of.append(line)
-            cells = [row[c].strip() for c in cols]
+            cells = [row[plan.pos[c]].strip() for c in cols]
             empty = [not v for v in cells]
             if all(empty):
                 records.append(MocapRecord(body, seq, t_ns, t_ns, t_ns, False, None, None))
