@@ -4,6 +4,7 @@ imported, replayed and received by a subscriber; poses, gaps, timing, speed max,
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -104,12 +105,18 @@ def test_window_rename_and_speed_10(motive_log, zenoh_endpoint):
 def test_stop_event_and_config_errors(motive_log, zenoh_endpoint):
     log, _ = motive_log
     stop = threading.Event()
-    timer = threading.Timer(0.3, stop.set)
-    timer.start()
+    first = threading.Event()
+
+    def stop_0_3_s_after_the_first_sample():  # timed from the first publish, not from before the log is read
+        if first.wait(60):
+            time.sleep(0.3)
+        stop.set()
+
     with open_session(listen=(zenoh_endpoint,)) as session:
+        session.declare_subscriber("mocap/**", lambda _sample: first.set())
+        threading.Thread(target=stop_0_3_s_after_the_first_sample, daemon=True).start()
         stats = replay(ReplayConfig(log=log, speed=1.0, loop=True, wait_subscriber_s=0.0), stop_event=stop,
                        session=session)
-    timer.cancel()
     assert 0.25 < stats.wall_s < 1.5 and 40 < stats.published < 400
     with pytest.raises(ValueError, match="holds no samples"):
         replay(ReplayConfig(log=log, start_s=100.0), session=None)
