@@ -114,8 +114,10 @@ def read_bag(path: str | Path, *, frame: str = "enu", rename=()) -> ImportedLog:
                         f"killed before it closed the file): imported the {len(records)} samples before the tear")
     if state.get("unclosed"):
         warnings.append("the bag has no metadata.yaml (the recorder did not close it): read its database directly")
+    topics = ",".join(sorted({t for t, _ in body_of}))
     metadata = {
-        "rosbag_topics": ",".join(sorted({t for t, _ in body_of})),
+        "rosbag_topics": topics,
+        "rosbag2_topics": topics,  # the key before ROS 1 bags were read: kept, the log metadata is a contract
         "frame_mapping": f"MocapFrame({frame!r}) -> NED/FRD (interfaces.frames)",
         "bag_frame": frame,
     }
