@@ -5,8 +5,14 @@ from __future__ import annotations
 import socket
 
 import pytest
+from hypothesis import settings
 
 from tools.demo import DEMO_LOCKSTEP_TIMEOUT_S
+
+# Property tests check values, not time: Hypothesis's 200 ms per-example deadline is a timing assertion, and on a
+# loaded 2-core machine (parallel workers, a SITL beside them) examples took 300-570 ms and failed as "flaky".
+settings.register_profile("pvtol", deadline=None)
+settings.load_profile("pvtol")
 
 POSE_TIMEOUT_S = DEMO_LOCKSTEP_TIMEOUT_S - 1.0
 """``lockstep_pose_timeout_s`` of lockstep test flights against the demo vehicle (tests/e2e/conftest.py ``fly``,

@@ -212,6 +212,7 @@ CHILD = textwrap.dedent(
 )
 
 
+@pytest.mark.realtime  # the child writes in wall time; a loaded machine stalls it
 def test_sigkill_loses_at_most_the_last_0_2_s(tmp_path):
     path = tmp_path / "killed.mcap"
     proc = subprocess.Popen([sys.executable, "-c", CHILD, str(path)], cwd=ROOT, stdout=subprocess.PIPE,

@@ -59,7 +59,8 @@ def test_vicon_through_the_library_maps_z_up_and_reports_missing_bodies_untracke
     lib = FakeLibrary()
     cfg = MocapBridgeConfig(system="vicon", server="10.0.0.5", bodies=(BodySpec.parse("cf1=quad"),
                                                                           BodySpec.parse("cf2")),
-                            zenoh_listen=(zenoh_endpoint,), status_s=0.2, wait_subscriber_s=5.0)
+                            zenoh_listen=(zenoh_endpoint,), status_s=0.2, wait_subscriber_s=5.0,
+                            block_on_congestion=True)  # "no gaps" below: a loaded machine must not drop samples
     with BridgeThread(cfg, library=lib) as bridge, session_to(zenoh_endpoint) as session:
         collector = Collector(session, ["quad", "cf2"])
         assert collector.wait_for("quad", 60) and collector.wait_for("cf2", 60)
