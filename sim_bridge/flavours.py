@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 from interfaces.mavlink import mavlink
 
-__all__ = ["ModeDef", "Flavour", "PX4", "ARDUPILOT", "flavour_by_name", "BEHAVIOURS"]
+__all__ = ["ModeDef", "Flavour", "PX4", "ARDUPILOT", "flavour_by_name", "BEHAVIOURS", "mode_refusal_text"]
 
 BEHAVIOURS = ("offboard", "hold", "land", "manual")
 """What the emulated autopilot does in a mode: follow SET_ATTITUDE_TARGET; level and hold the climb rate at zero
@@ -176,6 +176,24 @@ ARDUPILOT = Flavour(
 )
 
 _BY_NAME = {PX4.name: PX4, ARDUPILOT.name: ARDUPILOT}
+
+ARDUPILOT_POSITION_MODES = {3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 7: "CIRCLE", 16: "POSHOLD", 17: "BRAKE",
+                            21: "SMARTRTL"}
+"""ArduCopter modes whose ``requires_GPS()`` is true (``ArduCopter/mode.h``), by number, with ``Mode::name()``."""
+
+
+def mode_refusal_text(flavour: Flavour, custom_mode: float) -> str | None:
+    """The STATUSTEXT a refused mode change gets, where the real autopilot sends one: ArduCopter refuses a mode that
+    needs a position estimate without one (``Copter::set_mode`` -> ``mode_change_failed``, ``ArduCopter/mode.cpp``:
+    "Mode change to GUIDED failed: requires position"). This is how MAVSDK's ``offboard.start()`` (GUIDED, 4) ends
+    on the ArduPilot flavour, which flies GUIDED_NOGPS."""
+    if flavour is not ARDUPILOT:
+        return None
+    try:
+        name = ARDUPILOT_POSITION_MODES.get(int(custom_mode))
+    except (ValueError, OverflowError):
+        return None
+    return None if name is None else f"Mode change to {name} failed: requires position"
 
 
 def flavour_by_name(name: str) -> Flavour:

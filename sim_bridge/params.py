@@ -14,9 +14,13 @@ the real SITLs: MPC_THR_HOVER 0.5 (SIH hovers at 0.4905), MOT_THST_HOVER 0.39 (c
 0.15, ``MOT_SPIN_MAX`` 0.95 (``sim_bridge.thrust_curve``).
 
 Deviation from the real defaults, on purpose: ``COM_OBL_RC_ACT`` defaults to 4 (Land) instead of PX4's 0
-(Position), which needs RC and a position estimate this vehicle does not have. ``PARAM_SET`` values outside the
-``[minimum, maximum]`` below are refused (the reply carries the unchanged value): real autopilots store almost
-anything, but a zero hover thrust would only crash the emulation.
+(Position), which needs RC and a position estimate this vehicle does not have.
+
+PARAM_SET (``ParamTable.store``) stores any finite value, as both autopilots do (PX4 ``param_set`` in
+``src/modules/mavlink/mavlink_parameters.cpp`` checks no range; ArduPilot ``AP_Param::set_float`` neither, integers
+rounded and held in their type's range), and the reply carries it. The emulation *flies* the value clamped into the
+``[minimum, maximum]`` below (``get``): a zero hover thrust would only crash it. The config file's ``[params]`` are
+checked strictly against that range.
 
 Wire encoding of integer parameters follows the flavour: PX4 bytewise (the int's bytes in the float field),
 ArduPilot C-cast (``float(value)``).
@@ -72,6 +76,16 @@ PX4_PARAMS = (
     ParamDef("LNDMC_Z_VEL_MAX", REAL32, 0.25, 0.01, 2.0, "land detector: max vertical speed on the ground [m/s]"),
     ParamDef("LNDMC_XY_VEL_MAX", REAL32, 1.5, 0.01, 10.0, "land detector: max horizontal speed [m/s]"),
     ParamDef("LNDMC_ROT_MAX", REAL32, 20.0, 0.1, 180.0, "land detector: max rotation rate [deg/s]"),
+    # read by ground stations (not flown here): mavlink_params.c, airframes/10040_sihsim_quadx, commander_params.c,
+    # geofence_params.c, navigator_params.c, mission_params.c (v1.15 defaults)
+    ParamDef("MAV_SYS_ID", INT32, 1, 1, 250, "MAVLink system id (the [mavlink] system_id flies)"),
+    ParamDef("SYS_AUTOSTART", INT32, 10040, 0, 9999999, "airframe (10040: SIH quadrotor X)"),
+    ParamDef("COM_ARM_WO_GPS", INT32, 1, 0, 1, "allow arming without GPS"),
+    ParamDef("GF_ACTION", INT32, 2, 0, 5, "geofence breach action (2 Hold); no geofence is flown here"),
+    ParamDef("GF_MAX_HOR_DIST", REAL32, 0.0, 0.0, 10000.0, "geofence max horizontal distance [m], 0 off"),
+    ParamDef("GF_MAX_VER_DIST", REAL32, 0.0, 0.0, 1000.0, "geofence max vertical distance [m], 0 off"),
+    ParamDef("NAV_RCL_ACT", INT32, 2, 0, 6, "RC loss action (no RC here)"),
+    ParamDef("MIS_TAKEOFF_ALT", REAL32, 2.5, 0.0, 80.0, "takeoff altitude [m] (no takeoff mode here)"),
 )
 
 ARDUPILOT_PARAMS = (
@@ -105,6 +119,22 @@ ARDUPILOT_PARAMS = (
     ParamDef("MAV1_EXT_STAT", INT16, 0, 0, 32767, "EXTENDED_STATUS group rate (SYS_STATUS) at boot [Hz]"),
     ParamDef("MAV1_POSITION", INT16, 0, 0, 32767, "POSITION group rate (LOCAL_POSITION_NED) at boot [Hz]"),
     ParamDef("MAV1_EXTRA1", INT16, 0, 0, 32767, "EXTRA1 group rate (ATTITUDE) at boot [Hz]"),
+    # read by ground stations (MAVProxy's arm module reads ARMING_CHECK, its fence module the SYS_STATUS fence bits
+    # that FENCE_TYPE / FENCE_ENABLE decide; sim_bridge.health): AP_Arming.cpp (AP_Int32 CHECK, ARMING_CHECK_ALL),
+    # AC_Fence.cpp (Copter defaults), GCS_MAVLink_Parameters / Parameters.cpp, AP_Motors_Class.cpp (copter.parm)
+    ParamDef("ARMING_CHECK", INT32, 1, 0, 2**31 - 1, "arming checks bitmask (1 = all); 0 clears SYS_STATUS PREARM"),
+    ParamDef("FENCE_ENABLE", INT8, 0, 0, 1, "fence enabled (no fence is flown here)"),
+    ParamDef("FENCE_TYPE", INT8, 7, 0, 15, "fence types: 1 max altitude, 2 circle, 4 polygon, 8 min altitude"),
+    ParamDef("FENCE_ACTION", INT8, 1, 0, 7, "fence breach action (1 RTL or land)"),
+    ParamDef("FENCE_ALT_MAX", REAL32, 100.0, 10.0, 1000.0, "fence max altitude [m]"),
+    ParamDef("FENCE_RADIUS", REAL32, 300.0, 30.0, 10000.0, "fence circle radius [m]"),
+    ParamDef("FENCE_MARGIN", REAL32, 2.0, 1.0, 10.0, "fence margin [m]"),
+    ParamDef("SYSID_THISMAV", INT16, 1, 1, 255, "MAVLink system id (the [mavlink] system_id flies)"),
+    ParamDef("FRAME_CLASS", INT8, 1, 0, 15, "frame class (1 quad)"),
+    ParamDef("FRAME_TYPE", INT8, 1, 0, 19, "frame type (1 X)"),
+    ParamDef("FS_THR_ENABLE", INT8, 1, 0, 7, "throttle (RC) failsafe (no RC here)"),
+    ParamDef("RTL_ALT", INT32, 1500, 30, 300000, "RTL altitude [cm] (no RTL here)"),
+    ParamDef("COMPASS_USE", INT8, 1, 0, 1, "use the first compass for yaw"),
 )
 
 _DEFS = {"px4": PX4_PARAMS, "ardupilot": ARDUPILOT_PARAMS}
@@ -168,6 +198,15 @@ class ParamTable:
         return self._order[index] if 0 <= index < len(self._order) else None
 
     def get(self, name: str) -> float | int:
+        """The value the emulation flies: the stored one, clamped into the definition's range."""
+        d = self._defs[name]
+        v = self._values[name]
+        if d.minimum <= v <= d.maximum:
+            return v
+        return type(v)(min(max(v, d.minimum), d.maximum))
+
+    def stored(self, name: str) -> float | int:
+        """The value as stored (what PARAM_VALUE reports)."""
         return self._values[name]
 
     def as_dict(self) -> dict[str, float | int]:
@@ -187,6 +226,21 @@ class ParamTable:
             self._values[name] = new
             self.version += 1
         return None
+
+    def store(self, name: str, value: float) -> bool:
+        """PARAM_SET: store a finite ``value`` whatever its range (integers rounded half away from zero and held in
+        their type's range, as ``AP_Param::set_float``); returns whether it is inside the flown range."""
+        d = self._defs[name]
+        if d.is_int:
+            bits = 8 * struct.calcsize(_INT_FORMATS[d.param_type])
+            lo, hi = -(1 << (bits - 1)), (1 << (bits - 1)) - 1
+            new = int(min(max(math.floor(abs(value) + 0.5) * (1 if value >= 0 else -1), lo), hi))
+        else:
+            new = self._coerce(d, value)
+        if new != self._values[name]:
+            self._values[name] = new
+            self.version += 1
+        return d.minimum <= new <= d.maximum
 
     @staticmethod
     def _problem(d: ParamDef, value) -> str | None:
@@ -222,9 +276,8 @@ class ParamTable:
         if not d.is_int:
             return float(wire)
         if not self.bytewise:
-            if not math.isfinite(wire) or wire != int(wire):
-                return None
-            return int(wire)
+            # C-cast: the float itself; ``store`` rounds it as AP_Param::set_float does
+            return float(wire) if math.isfinite(wire) else None
         try:
             raw = struct.pack("<f", wire)
         except (OverflowError, struct.error):

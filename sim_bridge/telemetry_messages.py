@@ -15,6 +15,7 @@ import math
 
 from interfaces.frames import ned_from_planar, quat_conjugate, quat_from_euler, rotate
 from interfaces.mavlink import mavlink
+from sim_bridge.health import sys_status_bits
 
 __all__ = ["TelemetryMessages", "STREAM_IDS", "LK_POSE_SEQ_NAME", "LK_POSE_SEQ_WIRE"]
 
@@ -40,15 +41,6 @@ STREAM_IDS = {
 }
 """Telemetry streams in emission order at a sync point (ATTITUDE, the sync message, last)."""
 
-_SENSORS = (
-    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | M.MAV_SYS_STATUS_SENSOR_BATTERY
-)
 LK_POSE_SEQ_NAME = "lk_pose_seq"
 LK_POSE_SEQ_WIRE = LK_POSE_SEQ_NAME.encode()[:10]
 """docs/contracts.md names it "lk_pose_seq", but NAMED_VALUE_INT.name is char[10]: the wire carries "lk_pose_se"."""
@@ -161,11 +153,12 @@ class TelemetryMessages:
         )
 
     def sys_status(self):
-        b = self._v.sim.battery
-        health = _SENSORS if not b.critical else _SENSORS & ~M.MAV_SYS_STATUS_SENSOR_BATTERY
+        v = self._v
+        b = v.sim.battery
+        present, enabled, health = sys_status_bits(v.flavour.name, v.autopilot, v.params, v.sim.t)
         return self._enc.sys_status_encode(
-            _SENSORS,
-            _SENSORS,
+            present,
+            enabled,
             health,
             100,
             int(b.voltage_v * 1000),

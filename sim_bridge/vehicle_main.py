@@ -38,9 +38,13 @@ import time
 from interfaces.mavlink import mavlink
 from interfaces.zenoh_session import open_session, wait_for_subscribers
 from sim_bridge.config import VehicleConfig
+from sim_bridge.flavours import mode_refusal_text
+from sim_bridge.ground_station import GroundStationServices
 from sim_bridge.lockstep import LockstepSync
 from sim_bridge.mavlink_endpoint import MavlinkEndpoint
+from sim_bridge.param_protocol import ParamProtocol
 from sim_bridge.setpoints import decode_attitude_target
+from sim_bridge.statustext import StatustextChunker
 from sim_bridge.streams import StreamControl
 from sim_bridge.telemetry import RateScheduler
 from sim_bridge.telemetry_messages import LK_POSE_SEQ_NAME, LK_POSE_SEQ_WIRE, STREAM_IDS, TelemetryMessages
@@ -123,9 +127,6 @@ class SimVehicle:
             M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
             M.MAVLINK_MSG_ID_COMMAND_INT: self._on_command_int,
             M.MAVLINK_MSG_ID_SET_MODE: self._on_set_mode,
-            M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self._on_param_request_list,
-            M.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self._on_param_request_read,
-            M.MAVLINK_MSG_ID_PARAM_SET: self._on_param_set,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
             M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
@@ -158,13 +159,18 @@ class SimVehicle:
         self._msg_heartbeat = tm.heartbeat
         self._msg_attitude = tm.attitude
         self._msg_lk_seq = tm.lk_seq
+        self._texts = StatustextChunker(self.flavour.name)
+        self.param_protocol = ParamProtocol(self)
+        self.services = GroundStationServices(self)
+        self._handlers.update(self.param_protocol.handlers)
+        self._handlers.update(self.services.handlers)
 
     def _fresh_streams(self) -> tuple[RateScheduler, LockstepSync]:
         """Stream rates and lockstep state as at boot (the flavour's defaults, nothing asked, no answer seen)."""
         cfg = self.cfg
         self.streams = StreamControl(
             cfg, self.sim.params, min_interval_ns=max(self.sim.dt_ns, 1_000_000 if self.lockstep else 0),
-            lockstep=self.lockstep, on_text=lambda sev, text: self.autopilot.events.append((sev, text[:50])),
+            lockstep=self.lockstep, on_text=lambda sev, text: self.autopilot.events.append((sev, text)),
         )
         return self.streams.scheduler, LockstepSync(cfg.lockstep.timeout_s, cfg.lockstep.resend_s)
 
@@ -540,7 +546,13 @@ class SimVehicle:
 
     def _statustext(self, severity: int, text: str) -> None:
         self.counters["statustext"] += 1
-        self.endpoint.send(self._enc.statustext_encode(severity, text.encode("ascii", "replace")[:50]))
+        for msg in self._texts.messages(self._enc, severity, text):
+            self.endpoint.send(msg)
+
+    def flush_events_now(self) -> None:
+        """Send pending STATUSTEXTs now (real time; in lockstep they go out at the next sync point)."""
+        if self.autopilot.events and not self.lockstep:
+            self._flush_events()
 
     # -- incoming ---------------------------------------------------------------------------------------------------
     def _handle(self, m) -> None:
@@ -619,6 +631,7 @@ class SimVehicle:
         elif command == M.MAV_CMD_DO_SET_MODE:
             key, refused = f.decode_set_mode(p[0], p[1], p[2])
             result = ap.command_mode(sim.t, key, refused)
+            self._mode_refusal(key, p[1])
         elif command == M.MAV_CMD_NAV_LAND:
             result = ap.command_mode(sim.t, f.land_mode, f.mode_rejected)
         elif command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -638,6 +651,11 @@ class SimVehicle:
             self.endpoint.send(after)
         if ap.events and not self.lockstep:
             self._flush_events()
+
+    def _mode_refusal(self, key: str | None, custom_mode: float) -> None:
+        text = mode_refusal_text(self.flavour, custom_mode) if key is None else None
+        if text is not None:
+            self.autopilot.events.append((M.MAV_SEVERITY_WARNING, text))
 
     def _request_message(self, msg_id: float, p2: float):
         if not math.isfinite(msg_id):
@@ -666,57 +684,8 @@ class SimVehicle:
         if not m.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             key, refused = None, self.flavour.mode_rejected
         result = self.autopilot.command_mode(self.sim.t, key, refused)
+        self._mode_refusal(key, m.custom_mode)
         self._ack(m, M.MAVLINK_MSG_ID_SET_MODE, result)
-        if self.autopilot.events and not self.lockstep:
-            self._flush_events()
-
-    # -- parameters -------------------------------------------------------------------------------------------------
-    def _param_value(self, name: str):
-        p = self.params
-        d = p.definition(name)
-        return self._enc.param_value_encode(
-            name.encode("ascii"), p.wire_value(name), d.param_type, len(p), p.index(name)
-        )
-
-    def _on_param_request_list(self, m) -> None:
-        if not self._for_us(m):
-            return
-        for name in self.params.names:
-            self.endpoint.send(self._param_value(name))
-
-    @staticmethod
-    def _param_id(raw) -> str:
-        if isinstance(raw, bytes):
-            raw = raw.decode("ascii", "replace")
-        return raw.split("\x00", 1)[0]
-
-    def _on_param_request_read(self, m) -> None:
-        if not self._for_us(m):
-            return
-        name = self.params.name_at(m.param_index) if m.param_index >= 0 else self._param_id(m.param_id)
-        if name is None or name not in self.params:
-            log.info(
-                "PARAM_REQUEST_READ for unknown parameter %r (index %d)", self._param_id(m.param_id), m.param_index
-            )
-            return
-        self.endpoint.send(self._param_value(name))
-
-    def _on_param_set(self, m) -> None:
-        if not self._for_us(m):
-            return
-        name = self._param_id(m.param_id)
-        if name not in self.params:
-            log.info("PARAM_SET for unknown parameter %r ignored", name)
-            return
-        value = self.params.decode_wire(name, m.param_value)
-        problem = "cannot decode the value" if value is None else self.params.set(name, value)
-        if problem:
-            self.autopilot.events.append((M.MAV_SEVERITY_WARNING, f"PARAM_SET {name} refused: {problem}"[:50]))
-            log.warning("PARAM_SET %s = %r refused: %s", name, m.param_value, problem)
-        else:
-            self.counters["params_set"] += 1
-            log.info("parameter %s = %r", name, self.params.get(name))
-        self.endpoint.send(self._param_value(name))
         if self.autopilot.events and not self.lockstep:
             self._flush_events()
 

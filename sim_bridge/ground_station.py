@@ -1,0 +1,58 @@
+"""Replies to what ground stations and SDKs ask besides flying: PING, the mission protocol, MAVLink FTP.
+
+``GroundStationServices(vehicle).handlers`` maps message ids to handlers the vehicle registers; each sends its
+replies through the vehicle's endpoint. The protocol rules live in ``sim_bridge.mission_protocol`` and
+``sim_bridge.ftp_server``.
+
+PING (PX4 ``src/modules/mavlink/mavlink_receiver.cpp`` ``MavlinkReceiver::handle_message_ping``): a request has
+``target_system`` = ``target_component`` = 0 and is returned unchanged (``time_usec``, ``seq``) addressed to its
+sender; a PING addressed to someone is not answered. ArduPilot's GCS_MAVLINK has no PING handler
+(``libraries/GCS_MAVLink/GCS_Common.cpp`` ``handle_message``): silence.
+"""
+
+from __future__ import annotations
+
+from interfaces.mavlink import mavlink
+from sim_bridge.ftp_server import FtpServer
+from sim_bridge.mission_protocol import MissionProtocol
+
+__all__ = ["GroundStationServices"]
+
+M = mavlink
+
+
+class GroundStationServices:
+    def __init__(self, vehicle) -> None:
+        self._v = vehicle
+        enc = vehicle.endpoint.encoder
+        self._enc = enc
+        self.counters = {"pings": 0, "mission": 0, "ftp": 0}
+        self.mission = MissionProtocol(vehicle.flavour.name, enc)
+        self.ftp = FtpServer(enc)
+        self.handlers = {mid: self._mission_handler(h) for mid, h in self.mission.handlers.items()}
+        self.handlers[M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL] = self._on_ftp
+        if vehicle.flavour.name == "px4":
+            self.handlers[M.MAVLINK_MSG_ID_PING] = self._on_ping
+
+    def _send(self, replies: list) -> None:
+        ep = self._v.endpoint
+        for r in replies:
+            ep.send(r)
+
+    def _mission_handler(self, handler):
+        def on_message(m) -> None:
+            if self._v._for_us(m):
+                self.counters["mission"] += 1
+                self._send(handler(m))
+
+        return on_message
+
+    def _on_ftp(self, m) -> None:
+        if m.target_system in (0, self._v.sysid) and m.target_component in (0, self._v.compid):
+            self.counters["ftp"] += 1
+            self._send(self.ftp.handle(m))
+
+    def _on_ping(self, m) -> None:
+        if m.target_system == 0 and m.target_component == 0:
+            self.counters["pings"] += 1
+            self._send([self._enc.ping_encode(m.time_usec, m.seq, m.get_srcSystem(), m.get_srcComponent())])
