@@ -228,13 +228,14 @@ class ParamTable:
         return None
 
     def store(self, name: str, value: float) -> bool:
-        """PARAM_SET: store a finite ``value`` whatever its range (integers rounded half away from zero and held in
-        their type's range, as ``AP_Param::set_float``); returns whether it is inside the flown range."""
+        """PARAM_SET: store a finite ``value`` whatever its range (integers as ``AP_Param::set_float`` makes them:
+        0.01 added away from zero, held in the type's range, truncated); returns whether it is inside the flown
+        range."""
         d = self._defs[name]
         if d.is_int:
             bits = 8 * struct.calcsize(_INT_FORMATS[d.param_type])
             lo, hi = -(1 << (bits - 1)), (1 << (bits - 1)) - 1
-            new = int(min(max(math.floor(abs(value) + 0.5) * (1 if value >= 0 else -1), lo), hi))
+            new = int(min(max(value + (0.01 if value >= 0 else -0.01), lo), hi))
         else:
             new = self._coerce(d, value)
         if new != self._values[name]:

@@ -134,7 +134,9 @@ def test_ardupilot_force_values_params_and_arming_rules(ardupilot):
     assert c.heartbeat_now().system_status == M.MAV_STATE_CRITICAL
     # ALT_HOLD with climb rate 0: it does not take off; disarm on the ground is fine
     assert c.arm(False) == M.MAV_RESULT_ACCEPTED
-    # PARAM_SET of a non-integer value into an integer parameter is refused (PARAM_VALUE keeps the old value)
+    # PARAM_SET of a non-integer value into an integer parameter: AP_Param::set_float (libraries/AP_Param/
+    # AP_Param.cpp) adds 0.01 and truncates, so 2.5 is stored as 2 and echoed C-cast
     pv = _set_param(c, "GUID_OPTIONS", 2.5)
-    assert pv.param_value == 0.0
-    assert struct.pack("<f", pv.param_value) == struct.pack("<f", 0.0)
+    assert pv.param_value == 2.0
+    assert struct.pack("<f", pv.param_value) == struct.pack("<f", 2.0)
+    _set_param(c, "GUID_OPTIONS", 0)

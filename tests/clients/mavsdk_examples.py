@@ -1,0 +1,106 @@
+"""MAVSDK-Python's stock offboard examples, step for step, on the MAVSDK 4 in-process binding (pip ``mavsdk``).
+
+``examples/offboard_attitude.py`` of MAVSDK-Python (the gRPC wrapper, now ``mavsdk-grpc``) and its body-rate twin
+(the ``offboard_velocity_body.py`` flow with ``set_attitude_rate``, as ``offboard_from_stream/
+attitude_rate_sender_example.py`` sends it) are written for ``from mavsdk import System``; MAVSDK 4 renamed the
+API (``mavsdk.asyncio``: ``Mavsdk`` + ``first_autopilot``, one object per plugin). The calls, their order, values
+and sleeps are the examples'; only the connection address (and the discovery call the new API needs) differs.
+Each returns the lines it printed, so a test can check the path it took.
+"""
+
+from __future__ import annotations
+
+import asyncio
+
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.offboard import Attitude, AttitudeRate, OffboardAsync, OffboardError
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+__all__ = ["offboard_attitude", "offboard_attitude_rate", "connect"]
+
+
+async def connect(address: str, timeout_s: float = 10.0):
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    await sdk.add_any_connection(address)
+    drone = await sdk.first_autopilot(timeout_s)
+    if drone is None:
+        raise TimeoutError(f"no autopilot at {address} within {timeout_s} s")
+    return sdk, drone
+
+
+async def offboard_attitude(address: str, out: list[str]) -> None:
+    """examples/offboard_attitude.py: arm, one attitude setpoint, start offboard at once, roll +-30 at 60 %."""
+    sdk, drone = await connect(address)
+    action, offboard = ActionAsync(drone), OffboardAsync(drone)
+    out.append("-- Arming")
+    await action.arm()
+    out.append("-- Setting initial setpoint")
+    await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.0))
+    out.append("-- Starting offboard")
+    try:
+        await offboard.start()
+    except OffboardError as error:
+        out.append(f"Starting offboard mode failed with error code: {error.result.name}")
+        out.append("-- Disarming")
+        await action.disarm()
+        return
+    out.append("-- Roll 30 at 60% thrust")
+    await offboard.set_attitude(Attitude(30.0, 0.0, 0.0, 0.6))
+    await asyncio.sleep(2)
+    out.append("-- Roll -30 at 60% thrust")
+    await offboard.set_attitude(Attitude(-30.0, 0.0, 0.0, 0.6))
+    await asyncio.sleep(2)
+    out.append("-- Roll 0 at 60% thrust")
+    await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.6))
+    await asyncio.sleep(2)
+    out.append("-- Stopping offboard")
+    try:
+        await offboard.stop()
+    except OffboardError as error:
+        out.append(f"Stopping offboard mode failed with error code: {error.result.name}")
+    sdk.destroy()
+
+
+async def offboard_attitude_rate(address: str, out: list[str]) -> None:
+    """The offboard_velocity_body.py flow with body rates: arm, zero rates, start, climb, pitch, level, stop."""
+    sdk, drone = await connect(address)
+    action, offboard = ActionAsync(drone), OffboardAsync(drone)
+    out.append("-- Arming")
+    await action.arm()
+    out.append("-- Setting initial setpoint")
+    await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.0))
+    out.append("-- Starting offboard")
+    try:
+        await offboard.start()
+    except OffboardError as error:
+        out.append(f"Starting offboard mode failed with error code: {error.result.name}")
+        out.append("-- Disarming")
+        await action.disarm()
+        return
+    out.append("-- Climb at 60% thrust")
+    await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.6))
+    await asyncio.sleep(2)
+    out.append("-- Pitch up at 5 deg/s")
+    await offboard.set_attitude_rate(AttitudeRate(0.0, 5.0, 0.0, 0.55))
+    await asyncio.sleep(1)
+    out.append("-- Pitch down at 5 deg/s")
+    await offboard.set_attitude_rate(AttitudeRate(0.0, -5.0, 0.0, 0.55))
+    await asyncio.sleep(1)
+    out.append("-- Stopping offboard")
+    try:
+        await offboard.stop()
+    except OffboardError as error:
+        out.append(f"Stopping offboard mode failed with error code: {error.result.name}")
+    sdk.destroy()
+
+
+async def health(address: str, settle_s: float = 2.5):
+    """``telemetry.health()`` after ``settle_s`` of telemetry (SYS_STATUS at 5 Hz on PX4; ArduPilot is asked)."""
+    sdk, drone = await connect(address)
+    tel = TelemetryAsync(drone)
+    await tel.set_rate_health(5.0)  # ArduPilot sends SYS_STATUS only when asked (MAV1_EXT_STAT = 0)
+    await asyncio.sleep(settle_s)
+    h = await tel.health()
+    sdk.destroy()
+    return h
