@@ -407,6 +407,11 @@ class TelemetryConfig:
     highres_imu_hz: float | None = None
     sys_status_hz: float | None = None
     extended_sys_state_hz: float | None = None
+    battery_status_hz: float | None = None
+    vfr_hud_hz: float | None = None
+    altitude_hz: float | None = None
+    global_position_int_hz: float | None = None
+    ekf_status_report_hz: float | None = None
 
     def __post_init__(self) -> None:
         if self.defaults not in TELEMETRY_DEFAULTS:

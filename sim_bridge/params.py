@@ -119,6 +119,8 @@ ARDUPILOT_PARAMS = (
     ParamDef("MAV1_EXT_STAT", INT16, 0, 0, 32767, "EXTENDED_STATUS group rate (SYS_STATUS) at boot [Hz]"),
     ParamDef("MAV1_POSITION", INT16, 0, 0, 32767, "POSITION group rate (LOCAL_POSITION_NED) at boot [Hz]"),
     ParamDef("MAV1_EXTRA1", INT16, 0, 0, 32767, "EXTRA1 group rate (ATTITUDE) at boot [Hz]"),
+    ParamDef("MAV1_EXTRA2", INT16, 0, 0, 32767, "EXTRA2 group rate (VFR_HUD) at boot [Hz]"),
+    ParamDef("MAV1_EXTRA3", INT16, 0, 0, 32767, "EXTRA3 group rate (BATTERY_STATUS, EKF_STATUS_REPORT) [Hz]"),
     # read by ground stations (MAVProxy's arm module reads ARMING_CHECK, its fence module the SYS_STATUS fence bits
     # that FENCE_TYPE / FENCE_ENABLE decide; sim_bridge.health): AP_Arming.cpp (AP_Int32 CHECK, ARMING_CHECK_ALL),
     # AC_Fence.cpp (Copter defaults), GCS_MAVLink_Parameters / Parameters.cpp, AP_Motors_Class.cpp (copter.parm)

@@ -46,6 +46,7 @@ import logging
 import math
 
 from interfaces.mavlink import mavlink
+from sim_bridge.extra_telemetry import FLAVOUR_ONLY
 from sim_bridge.telemetry import RateScheduler
 from sim_bridge.telemetry_messages import STREAM_IDS
 
@@ -70,6 +71,11 @@ PX4_ONBOARD_HZ = {
     "attitude_target_hz": 10.0,
     "highres_imu_hz": 50.0,
     "attitude_quaternion_hz": 50.0,
+    "battery_status_hz": 0.5,
+    "vfr_hud_hz": 10.0,
+    "altitude_hz": 10.0,
+    "global_position_int_hz": 0.0,
+    "ekf_status_report_hz": 0.0,
     "attitude_hz": 100.0,
 }
 """PX4 ``configure_streams_to_default``, MAVLINK_MODE_ONBOARD (mavlink_main.cpp), for the streams emulated here."""
@@ -85,16 +91,23 @@ ALWAYS_ON_HZ = {
     "attitude_target_hz": 10.0,
     "highres_imu_hz": 0.0,
     "attitude_quaternion_hz": 100.0,
+    "battery_status_hz": 0.0,
+    "vfr_hud_hz": 0.0,
+    "altitude_hz": 0.0,
+    "global_position_int_hz": 0.0,
+    "ekf_status_report_hz": 0.0,
     "attitude_hz": 100.0,
 }
 """This vehicle's defaults before it followed the autopilots (``[telemetry] defaults = "always_on"``)."""
 
 ARDUPILOT_GROUPS = {
-    M.MAV_DATA_STREAM_EXTENDED_STATUS: ("MAV1_EXT_STAT", "sys_status_hz"),
-    M.MAV_DATA_STREAM_POSITION: ("MAV1_POSITION", "local_position_ned_hz"),
-    M.MAV_DATA_STREAM_EXTRA1: ("MAV1_EXTRA1", "attitude_hz"),
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: ("MAV1_EXT_STAT", ("sys_status_hz",)),
+    M.MAV_DATA_STREAM_POSITION: ("MAV1_POSITION", ("local_position_ned_hz", "global_position_int_hz")),
+    M.MAV_DATA_STREAM_EXTRA1: ("MAV1_EXTRA1", ("attitude_hz",)),
+    M.MAV_DATA_STREAM_EXTRA2: ("MAV1_EXTRA2", ("vfr_hud_hz",)),
+    M.MAV_DATA_STREAM_EXTRA3: ("MAV1_EXTRA3", ("battery_status_hz", "ekf_status_report_hz")),
 }
-"""MAV_DATA_STREAM id -> (rate parameter, the one stream of this vehicle in that group)."""
+"""MAV_DATA_STREAM id -> (rate parameter, the streams of this vehicle in that group)."""
 
 LOCKSTEP_ATTITUDE_HZ = 100.0
 """ATTITUDE (the lockstep sync) rate at boot in lockstep when ``telemetry.attitude_hz`` is not set."""
@@ -119,8 +132,9 @@ def boot_rates_hz(cfg, params, *, lockstep: bool) -> dict[str, float]:
         rates = dict(PX4_ONBOARD_HZ)
     else:
         rates = dict(ARDUPILOT_HZ)
-        for param, key in ARDUPILOT_GROUPS.values():
-            rates[key] = _ap_group_hz(int(params.get(param)))
+        for param, keys in ARDUPILOT_GROUPS.values():
+            for key in keys:
+                rates[key] = _ap_group_hz(int(params.get(param)))
     for key in rates:
         value = getattr(tel, key)
         if value is not None:
@@ -159,7 +173,11 @@ class StreamControl:
         self._key_of = {mid: key for key, (mid, _name) in STREAM_IDS.items()}
 
     def __contains__(self, msg_id: int) -> bool:
-        return msg_id in self.scheduler
+        return self.has_stream(msg_id)
+
+    def has_stream(self, msg_id: int) -> bool:
+        """The flavour has this stream (``sim_bridge.extra_telemetry.FLAVOUR_ONLY``)."""
+        return msg_id in self.scheduler and FLAVOUR_ONLY.get(msg_id, self.flavour) == self.flavour
 
     # -- SET_MESSAGE_INTERVAL ---------------------------------------------------------------------------------------
     def set_message_interval(self, msg_id: float, interval_us: float, t_ns: int) -> int:
@@ -167,7 +185,9 @@ class StreamControl:
         if not (math.isfinite(msg_id) and math.isfinite(interval_us)):
             return M.MAV_RESULT_DENIED
         mid = int(msg_id)
-        if mid not in self.scheduler:
+        if not self.has_stream(mid):
+            if self.flavour == "ardupilot" and FLAVOUR_ONLY.get(mid) == "px4":
+                self.on_text(M.MAV_SEVERITY_INFO, f"No ap_message for mavlink id ({mid})")
             return M.MAV_RESULT_DENIED
         if interval_us > MAX_INTERVAL_US:
             # MESSAGE_INTERVAL reports it as int32: a larger one could not be answered (found by fuzzing).
@@ -215,15 +235,18 @@ class StreamControl:
             groups = [ARDUPILOT_GROUPS[stream_id]]
         else:
             return  # a group this vehicle has no message of (RAW_SENSORS, RC_CHANNELS, EXTRA2, ...)
-        for param, key in groups:
+        for param, keys in groups:
             self.params.set(param, max(-32768, min(32767, freq)))
             hz = _ap_group_hz(int(self.params.get(param)))
-            mid = STREAM_IDS[key][0]
-            s = self.scheduler.stream(mid)
-            s.default_interval_ns = self.scheduler._interval_from_hz(hz)
-            if self.lockstep and mid == _ID_ATTITUDE and hz <= 0:
-                log.warning("REQUEST_DATA_STREAM: ATTITUDE stays on, it is the lockstep sync message")
-                continue
-            self.scheduler.set_interval(mid, 0, t_ns)
-            log.info("REQUEST_DATA_STREAM: %s = %d Hz, %s interval %d us", param, freq, STREAM_IDS[key][1],
-                     self.scheduler.interval_us(mid))
+            for key in keys:
+                self._group_stream(key, hz, t_ns)
+            log.info("REQUEST_DATA_STREAM: %s = %d Hz", param, freq)
+
+    def _group_stream(self, key: str, hz: float, t_ns: int) -> None:
+        mid = STREAM_IDS[key][0]
+        s = self.scheduler.stream(mid)
+        s.default_interval_ns = self.scheduler._interval_from_hz(hz)
+        if self.lockstep and mid == _ID_ATTITUDE and hz <= 0:
+            log.warning("REQUEST_DATA_STREAM: ATTITUDE stays on, it is the lockstep sync message")
+            return
+        self.scheduler.set_interval(mid, 0, t_ns)

@@ -15,6 +15,7 @@ import math
 
 from interfaces.frames import ned_from_planar, quat_conjugate, quat_from_euler, rotate
 from interfaces.mavlink import mavlink
+from sim_bridge.extra_telemetry import EXTRA_STREAM_IDS, ExtraTelemetry
 from sim_bridge.health import sys_status_bits
 
 __all__ = ["TelemetryMessages", "STREAM_IDS", "LK_POSE_SEQ_NAME", "LK_POSE_SEQ_WIRE"]
@@ -37,6 +38,7 @@ STREAM_IDS = {
     "attitude_target_hz": (ID_ATTITUDE_TARGET, "ATTITUDE_TARGET"),
     "highres_imu_hz": (ID_HIGHRES_IMU, "HIGHRES_IMU"),
     "attitude_quaternion_hz": (ID_ATTITUDE_QUATERNION, "ATTITUDE_QUATERNION"),
+    **EXTRA_STREAM_IDS,
     "attitude_hz": (ID_ATTITUDE, "ATTITUDE"),
 }
 """Telemetry streams in emission order at a sync point (ATTITUDE, the sync message, last)."""
@@ -63,6 +65,7 @@ class TelemetryMessages:
             ID_HIGHRES_IMU: self.highres_imu,
             ID_SYS_STATUS: self.sys_status,
             ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            **ExtraTelemetry(vehicle).builders,
         }
 
     def lk_seq(self, t_ms: int):

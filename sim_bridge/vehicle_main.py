@@ -634,6 +634,10 @@ class SimVehicle:
             self._mode_refusal(key, p[1])
         elif command == M.MAV_CMD_NAV_LAND:
             result = ap.command_mode(sim.t, f.land_mode, f.mode_rejected)
+        elif command == M.MAV_CMD_NAV_TAKEOFF:
+            # no takeoff mode here; indoors the real ones refuse it too: ArduCopter's do_user_takeoff fails outside
+            # a position mode (FAILED), PX4 rejects AUTO.TAKEOFF without a position estimate (Commander)
+            result = f.mode_rejected
         elif command == M.MAV_CMD_SET_MESSAGE_INTERVAL:
             result = self.streams.set_message_interval(p[0], p[1], sim.t_ns)
         elif command == M.MAV_CMD_GET_MESSAGE_INTERVAL:
@@ -661,7 +665,7 @@ class SimVehicle:
         if not math.isfinite(msg_id):
             return M.MAV_RESULT_DENIED, None
         mid = int(msg_id)
-        if mid in self._builders:
+        if mid in self._builders and self.streams.has_stream(mid):
             return M.MAV_RESULT_ACCEPTED, self._builders[mid]()
         if mid == ID_AUTOPILOT_VERSION:
             return M.MAV_RESULT_ACCEPTED, self.messages.autopilot_version()

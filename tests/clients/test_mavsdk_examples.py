@@ -42,14 +42,18 @@ class Altitudes:
 
     def _run(self) -> None:
         while not self._stop.wait(0.02):
-            self.z.append(self.v.truth()[1][2])
-            mode = self.v.autopilot.mode.key
-            if not self.modes or self.modes[-1] != mode:
-                self.modes.append(mode)
+            self._sample()
+
+    def _sample(self) -> None:
+        self.z.append(self.v.truth()[1][2])
+        mode = self.v.autopilot.mode.key
+        if not self.modes or self.modes[-1] != mode:
+            self.modes.append(mode)
 
     def close(self) -> None:
         self._stop.set()
         self._t.join(1.0)
+        self._sample()  # the state the flow left (its last command was acknowledged)
 
 
 def _fly(autopilot: str, flow):

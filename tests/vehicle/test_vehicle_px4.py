@@ -167,7 +167,7 @@ def test_px4_setpoint_rejects_unknown_command_timesync_params(px4):
     assert vehicle.autopilot.reject_counts == {"quaternion": 1, "throttle_ignore": 1, "nonfinite": 1}
     assert any("rejected: quaternion" in t for t in c.seen.texts), c.seen.texts
     # unknown / unsupported commands: COMMAND_ACK UNSUPPORTED
-    assert c.command(M.MAV_CMD_NAV_TAKEOFF).result == M.MAV_RESULT_UNSUPPORTED
+    assert c.command(M.MAV_CMD_NAV_TAKEOFF).result == M.MAV_RESULT_TEMPORARILY_REJECTED  # no position indoors
     assert c.command(31337).result == M.MAV_RESULT_UNSUPPORTED
     # TIMESYNC: tc1 = the vehicle's clock [ns] (waiting at the next sync point, T + 4 ms), ts1 echoed
     c.conn.mav.timesync_send(0, 123456789)
@@ -192,9 +192,14 @@ def test_px4_setpoint_rejects_unknown_command_timesync_params(px4):
     pv = c.wait_for("PARAM_VALUE", 2.0, lambda m: m.param_id == "MPC_THR_HOVER")
     assert pv.param_value == pytest.approx(0.42)
     assert vehicle.params.get("MPC_THR_HOVER") == pytest.approx(0.42)
-    c.conn.mav.param_set_send(1, 1, b"MPC_THR_HOVER", 7.0, M.MAV_PARAM_TYPE_REAL32)  # out of range: refused
+    # out of range: PX4 stores it (mavlink_parameters.cpp param_set checks no range) and echoes it; the emulation
+    # flies the value clamped into its range
+    c.conn.mav.param_set_send(1, 1, b"MPC_THR_HOVER", 7.0, M.MAV_PARAM_TYPE_REAL32)
     pv = c.wait_for("PARAM_VALUE", 2.0, lambda m: m.param_id == "MPC_THR_HOVER")
-    assert pv.param_value == pytest.approx(0.42)
+    assert pv.param_value == 7.0
+    assert vehicle.params.get("MPC_THR_HOVER") == pytest.approx(0.95)
+    c.conn.mav.param_set_send(1, 1, b"MPC_THR_HOVER", 0.42, M.MAV_PARAM_TYPE_REAL32)
+    c.wait_for("PARAM_VALUE", 2.0, lambda m: m.param_id == "MPC_THR_HOVER")
     c.conn.mav.param_request_read_send(1, 1, b"COM_OF_LOSS_T", -1)
     pv = c.wait_for("PARAM_VALUE", 2.0, lambda m: m.param_id == "COM_OF_LOSS_T")
     assert pv.param_index == vehicle.params.index("COM_OF_LOSS_T")

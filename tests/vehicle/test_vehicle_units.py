@@ -94,7 +94,10 @@ def test_param_tables_and_wire_encodings():
     assert struct.unpack("<i", struct.pack("<f", wire))[0] == 4
     assert px4.decode_wire("COM_OBL_RC_ACT", wire) == 4
     assert ap.wire_value("GUID_OPTIONS") == 8.0 and ap.decode_wire("GUID_OPTIONS", 8.0) == 8
-    assert ap.decode_wire("GUID_OPTIONS", 8.5) is None
+    assert ap.decode_wire("GUID_OPTIONS", 8.5) == 8.5 and ap.decode_wire("GUID_OPTIONS", float("nan")) is None
+    assert ap.store("GUID_OPTIONS", 8.5) and ap.stored("GUID_OPTIONS") == 8  # AP_Param::set_float: +0.01, truncated
+    assert ap.store("LAND_SPEED", 99999) is False and ap.stored("LAND_SPEED") == 32767  # INT16 held in range
+    assert ap.get("LAND_SPEED") == 500  # flown clamped
     # ranges and types
     assert px4.set("MPC_THR_HOVER", 0.0) is not None
     assert px4.set("COM_OBL_RC_ACT", 2.5) is not None
