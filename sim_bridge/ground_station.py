@@ -1,4 +1,5 @@
-"""Replies to what ground stations and SDKs ask besides flying: PING, the mission protocol, MAVLink FTP.
+"""Replies to what ground stations and SDKs ask besides flying: PING, the mission protocol, MAVLink FTP (ArduPilot's
+``@PARAM/param.pck``).
 
 ``GroundStationServices(vehicle).handlers`` maps message ids to handlers the vehicle registers; each sends its
 replies through the vehicle's endpoint. The protocol rules live in ``sim_bridge.mission_protocol`` and
@@ -15,6 +16,7 @@ from __future__ import annotations
 from interfaces.mavlink import mavlink
 from sim_bridge.ftp_server import FtpServer
 from sim_bridge.mission_protocol import MissionProtocol
+from sim_bridge.param_pack import param_pack
 
 __all__ = ["GroundStationServices"]
 
@@ -28,11 +30,17 @@ class GroundStationServices:
         self._enc = enc
         self.counters = {"pings": 0, "mission": 0, "ftp": 0}
         self.mission = MissionProtocol(vehicle.flavour.name, enc)
-        self.ftp = FtpServer(enc)
+        files = {}
+        if vehicle.flavour.name == "ardupilot":
+            files["@PARAM/param.pck"] = self._param_pck
+        self.ftp = FtpServer(enc, files)
         self.handlers = {mid: self._mission_handler(h) for mid, h in self.mission.handlers.items()}
         self.handlers[M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL] = self._on_ftp
         if vehicle.flavour.name == "px4":
             self.handlers[M.MAVLINK_MSG_ID_PING] = self._on_ping
+
+    def _param_pck(self, query: str) -> bytes:
+        return param_pack(self._v.params, with_defaults="withdefaults=1" in query.split("&"))
 
     def _send(self, replies: list) -> None:
         ep = self._v.endpoint

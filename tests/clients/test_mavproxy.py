@@ -1,9 +1,10 @@
 """MAVProxy 1.8 driven as a process against both vehicle flavours: what its console shows is what it shows against
 the real autopilot.
 
-- Parameters: MAVProxy asks for ``@PARAM/param.pck`` over MAVFTP first; the vehicle's NAK (``sim_bridge.ftp_server``,
-  PX4 ``mavlink_ftp.cpp``: kErrFileNotFound) makes it fall back to PARAM_REQUEST_LIST at its next 1 s check,
-  instead of after its ~11 s FTP timeout.
+- Parameters: MAVProxy asks for ``@PARAM/param.pck?withdefaults=1`` over MAVFTP first. ArduPilot serves it
+  (``AP_Filesystem_Param.cpp``; ``sim_bridge.param_pack``): "Received N parameters (ftp)", defaults included. PX4
+  NAKs it (``mavlink_ftp.cpp``: kErrFileNotFound), so MAVProxy falls back to PARAM_REQUEST_LIST at its next 1 s
+  check instead of after its ~11 s FTP timeout.
 - ``wp list`` / ``fence list`` / ``rally list``: MISSION_COUNT per mission type (``sim_bridge.mission_protocol``):
   PX4 0 everywhere; ArduPilot's mission holds home at seq 0 (count 1), fence and rally 0.
 - ArduPilot: ARMING_CHECK 1 and the SYS_STATUS fence bits (present, healthy) keep MAVProxy quiet about "Arming
@@ -41,8 +42,9 @@ def session(request):
 def test_mavproxy_downloads_parameters_lists_missions_and_commands(session):
     autopilot, v, mp = session
     t_detect, _ = mp.expect(r"Detected vehicle 1:1", 20.0)
-    t_params, m = mp.expect(r"Received (\d+) parameters", 8.0)  # well inside MAVProxy's ~11 s FTP timeout
+    t_params, m = mp.expect(r"Received (\d+) parameters( \(ftp\))?", 8.0)  # inside MAVProxy's ~11 s FTP timeout
     assert int(m.group(1)) == len(v.params)
+    assert (m.group(2) is not None) is (autopilot == "ardupilot")
     assert t_params - t_detect < 5.0
     assert v.services.counters["ftp"] >= 1  # it did try MAVFTP first
 
