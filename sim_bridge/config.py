@@ -412,6 +412,7 @@ class TelemetryConfig:
     altitude_hz: float | None = None
     global_position_int_hz: float | None = None
     ekf_status_report_hz: float | None = None
+    home_position_hz: float | None = None
 
     def __post_init__(self) -> None:
         if self.defaults not in TELEMETRY_DEFAULTS:

@@ -7,11 +7,11 @@ Which flavour has which (``FLAVOUR_ONLY``), as the real autopilots do indoors wi
   ``GCS_MAVLINK::send_battery_status`` in the EXTRA3 group, ``send_vfr_hud`` in EXTRA2).
 - ALTITUDE: PX4 only (``streams/ALTITUDE.hpp``, in the onboard list at 10 Hz); ArduPilot has no ap_message for it, so
   SET_MESSAGE_INTERVAL is DENIED ("No ap_message for mavlink id", ``GCS_Common.cpp`` ``set_message_interval``).
-- GLOBAL_POSITION_INT: ArduPilot only here: it sends it in the POSITION group whatever the position estimate
+- GLOBAL_POSITION_INT: ArduPilot sends it in the POSITION group whatever the position estimate
   (``GCS_MAVLINK::send_global_position_int``: the location stays zero without an origin, ``relative_alt`` and the
-  velocities are the EKF's); PX4's stream sends only while a global position is valid (``GLOBAL_POSITION_INT.hpp``),
-  which it never is indoors without an origin, so this vehicle refuses the request (a departure: PX4 accepts it and
-  sends nothing).
+  velocities are the EKF's); PX4's stream (50 Hz on the onboard link) sends only while a global position is valid
+  (``GLOBAL_POSITION_INT.hpp``), i.e. indoors only once a client set the global origin (``sim_bridge.home``).
+- HOME_POSITION: both, once home is set (``sim_bridge.home``); PX4 streams it at 0.5 Hz on the onboard link.
 - EKF_STATUS_REPORT: ArduPilot only (``AP_NavEKF3_Outputs.cpp`` ``NavEKF3_core::send_status_report``, EXTRA3
   group): attitude, vertical velocity and position valid, constant-position mode (no horizontal aiding, as in
   GUIDED_NOGPS); MAVSDK asks for it with ``set_rate_health`` on ArduPilot.
@@ -36,6 +36,7 @@ ID_VFR_HUD = M.MAVLINK_MSG_ID_VFR_HUD
 ID_ALTITUDE = M.MAVLINK_MSG_ID_ALTITUDE
 ID_GLOBAL_POSITION_INT = M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT
 ID_EKF_STATUS_REPORT = M.MAVLINK_MSG_ID_EKF_STATUS_REPORT
+ID_HOME_POSITION = M.MAVLINK_MSG_ID_HOME_POSITION
 
 EXTRA_STREAM_IDS = {
     "battery_status_hz": (ID_BATTERY_STATUS, "BATTERY_STATUS"),
@@ -43,8 +44,9 @@ EXTRA_STREAM_IDS = {
     "altitude_hz": (ID_ALTITUDE, "ALTITUDE"),
     "global_position_int_hz": (ID_GLOBAL_POSITION_INT, "GLOBAL_POSITION_INT"),
     "ekf_status_report_hz": (ID_EKF_STATUS_REPORT, "EKF_STATUS_REPORT"),
+    "home_position_hz": (ID_HOME_POSITION, "HOME_POSITION"),
 }
-FLAVOUR_ONLY = {ID_ALTITUDE: "px4", ID_GLOBAL_POSITION_INT: "ardupilot", ID_EKF_STATUS_REPORT: "ardupilot"}
+FLAVOUR_ONLY = {ID_ALTITUDE: "px4", ID_EKF_STATUS_REPORT: "ardupilot"}
 """Streams only one flavour has; the other DENIES SET_MESSAGE_INTERVAL and REQUEST_MESSAGE for them."""
 
 _EKF_FLAGS = M.EKF_ATTITUDE | M.EKF_VELOCITY_VERT | M.EKF_POS_VERT_ABS | M.EKF_CONST_POS_MODE
@@ -60,6 +62,7 @@ class ExtraTelemetry:
             ID_ALTITUDE: self.altitude,
             ID_GLOBAL_POSITION_INT: self.global_position_int,
             ID_EKF_STATUS_REPORT: self.ekf_status_report,
+            ID_HOME_POSITION: self.home_position,
         }
 
     def _t_ms(self) -> int:
@@ -93,10 +96,28 @@ class ExtraTelemetry:
     def global_position_int(self):
         sim = self._v.sim
         v = sim.telemetry_view()
+        n, e, d = ned_from_planar(v.x, 0.0, v.z, sim.psi_line)
+        pos = self._v.home.global_position(n, e, d)
+        if pos is None and self._v.flavour.name == "px4":
+            return None  # PX4: no global position, nothing sent
+        lat, lon, alt = pos if pos is not None else (0.0, 0.0, 0.0)
+        home = self._v.home.home
+        rel = -(d - home[5]) if home is not None else -d
         vn, ve, vd = ned_from_planar(v.xd, 0.0, v.zd, sim.psi_line)
         hdg = round(math.degrees(self._heading(v)) * 100) % 36000
         return self._enc.global_position_int_encode(
-            self._t_ms(), 0, 0, 0, int(v.z * 1000), int(vn * 100), int(ve * 100), int(vd * 100), hdg
+            self._t_ms(), round(lat * 1e7), round(lon * 1e7), round(alt * 1000), round(rel * 1000), int(vn * 100),
+            int(ve * 100), int(vd * 100), hdg,
+        )
+
+    def home_position(self):
+        home = self._v.home.home
+        if home is None:
+            return None
+        lat, lon, alt, n, e, d = home
+        return self._enc.home_position_encode(
+            round(lat * 1e7), round(lon * 1e7), round(alt * 1000), n, e, d, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+            self._v.sim.t_ns // 1000,
         )
 
     def ekf_status_report(self):

@@ -1,5 +1,5 @@
 """Replies to what ground stations and SDKs ask besides flying: PING, the mission protocol, MAVLink FTP (ArduPilot's
-``@PARAM/param.pck``).
+``@PARAM/param.pck``), SET_GPS_GLOBAL_ORIGIN (``sim_bridge.home``).
 
 ``GroundStationServices(vehicle).handlers`` maps message ids to handlers the vehicle registers; each sends its
 replies through the vehicle's endpoint. The protocol rules live in ``sim_bridge.mission_protocol`` and
@@ -13,6 +13,7 @@ sender; a PING addressed to someone is not answered. ArduPilot's GCS_MAVLINK has
 
 from __future__ import annotations
 
+from interfaces.frames import ned_from_planar
 from interfaces.mavlink import mavlink
 from sim_bridge.ftp_server import FtpServer
 from sim_bridge.mission_protocol import MissionProtocol
@@ -36,6 +37,7 @@ class GroundStationServices:
         self.ftp = FtpServer(enc, files)
         self.handlers = {mid: self._mission_handler(h) for mid, h in self.mission.handlers.items()}
         self.handlers[M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL] = self._on_ftp
+        self.handlers[M.MAVLINK_MSG_ID_SET_GPS_GLOBAL_ORIGIN] = self._on_set_origin
         if vehicle.flavour.name == "px4":
             self.handlers[M.MAVLINK_MSG_ID_PING] = self._on_ping
 
@@ -59,6 +61,26 @@ class GroundStationServices:
         if m.target_system in (0, self._v.sysid) and m.target_component in (0, self._v.compid):
             self.counters["ftp"] += 1
             self._send(self.ftp.handle(m))
+
+    def _on_set_origin(self, m) -> None:
+        """SET_GPS_GLOBAL_ORIGIN (``sim_bridge.home``): the EKF origin, then home while disarmed."""
+        v = self._v
+        if m.target_system not in (0, v.sysid):
+            return
+        if not v.home.set_origin(m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3):
+            return
+        if v.flavour.name == "ardupilot":
+            self._send([self._enc.gps_global_origin_encode(m.latitude, m.longitude, m.altitude, v.sim.t_ns // 1000)])
+        self.home_update()
+
+    def home_update(self, *, arming: bool = False) -> None:
+        """Set home at the current position where the autopilot does; ArduPilot then sends HOME_POSITION."""
+        v = self._v
+        sim = v.sim
+        view = sim.telemetry_view()
+        n, e, d = ned_from_planar(view.x, 0.0, view.z, sim.psi_line)
+        if v.home.update(n, e, d, armed=v.autopilot.armed, arming=arming) and v.flavour.name == "ardupilot":
+            self._send([v._builders[M.MAVLINK_MSG_ID_HOME_POSITION]()])
 
     def _on_ping(self, m) -> None:
         if m.target_system == 0 and m.target_component == 0:

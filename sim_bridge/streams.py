@@ -74,8 +74,9 @@ PX4_ONBOARD_HZ = {
     "battery_status_hz": 0.5,
     "vfr_hud_hz": 10.0,
     "altitude_hz": 10.0,
-    "global_position_int_hz": 0.0,
+    "global_position_int_hz": 50.0,
     "ekf_status_report_hz": 0.0,
+    "home_position_hz": 0.5,
     "attitude_hz": 100.0,
 }
 """PX4 ``configure_streams_to_default``, MAVLINK_MODE_ONBOARD (mavlink_main.cpp), for the streams emulated here."""
@@ -96,6 +97,7 @@ ALWAYS_ON_HZ = {
     "altitude_hz": 0.0,
     "global_position_int_hz": 0.0,
     "ekf_status_report_hz": 0.0,
+    "home_position_hz": 0.0,
     "attitude_hz": 100.0,
 }
 """This vehicle's defaults before it followed the autopilots (``[telemetry] defaults = "always_on"``)."""

@@ -40,6 +40,7 @@ from interfaces.zenoh_session import open_session, wait_for_subscribers
 from sim_bridge.config import VehicleConfig
 from sim_bridge.flavours import mode_refusal_text
 from sim_bridge.ground_station import GroundStationServices
+from sim_bridge.home import HomeState
 from sim_bridge.lockstep import LockstepSync
 from sim_bridge.mavlink_endpoint import MavlinkEndpoint
 from sim_bridge.param_protocol import ParamProtocol
@@ -168,6 +169,7 @@ class SimVehicle:
     def _fresh_streams(self) -> tuple[RateScheduler, LockstepSync]:
         """Stream rates and lockstep state as at boot (the flavour's defaults, nothing asked, no answer seen)."""
         cfg = self.cfg
+        self.home = HomeState()
         self.streams = StreamControl(
             cfg, self.sim.params, min_interval_ns=max(self.sim.dt_ns, 1_000_000 if self.lockstep else 0),
             lockstep=self.lockstep, on_text=lambda sev, text: self.autopilot.events.append((sev, text)),
@@ -532,7 +534,9 @@ class SimVehicle:
 
     # -- outgoing ---------------------------------------------------------------------------------------------------
     def _send_stream(self, mid: int) -> None:
-        self.endpoint.send(self._builders[mid]())
+        msg = self._builders[mid]()
+        if msg is not None:  # a stream with nothing to say (HOME_POSITION without a home, ...)
+            self.endpoint.send(msg)
 
     def _flush_events(self) -> None:
         events = self.autopilot.events
@@ -627,7 +631,10 @@ class SimVehicle:
         if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
             action = round(p[0]) if math.isfinite(p[0]) else -1
             if action in (0, 1):
+                was_armed = ap.armed
                 result = ap.command_arm(sim.t, action == 1, p[1], sim.airframe.on_ground)
+                if ap.armed and not was_armed:
+                    self.services.home_update(arming=True)
         elif command == M.MAV_CMD_DO_SET_MODE:
             key, refused = f.decode_set_mode(p[0], p[1], p[2])
             result = ap.command_mode(sim.t, key, refused)
@@ -666,7 +673,10 @@ class SimVehicle:
             return M.MAV_RESULT_DENIED, None
         mid = int(msg_id)
         if mid in self._builders and self.streams.has_stream(mid):
-            return M.MAV_RESULT_ACCEPTED, self._builders[mid]()
+            msg = self._builders[mid]()
+            if msg is None and self.flavour.name == "px4":
+                return M.MAV_RESULT_DENIED, None  # mavlink_receiver.cpp: the stream sent nothing
+            return M.MAV_RESULT_ACCEPTED, msg
         if mid == ID_AUTOPILOT_VERSION:
             return M.MAV_RESULT_ACCEPTED, self.messages.autopilot_version()
         if mid == ID_MESSAGE_INTERVAL and math.isfinite(p2):
