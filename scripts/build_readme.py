@@ -9,10 +9,11 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ORDER = ("00-intro", "20-results", "30-vehicle", "35-mocap", "40-offboard", "45-real-autopilots", "50-logs",
-         "70-reliability", "75-faults", "60-development")
+ORDER = ("00-intro", "20-results", "30-vehicle", "31-clients", "35-mocap", "40-offboard", "45-real-autopilots",
+         "50-logs", "70-reliability", "75-faults", "60-development")
 CONTENTS = """Contents: [Results of the paper's scenario](#results-the-papers-simulation-scenario) ·
-[Simulated vehicle](#simulated-vehicle-pvtol-vehicle) · [Mocap over Zenoh](#mocap-over-zenoh) ·
+[Simulated vehicle](#simulated-vehicle-pvtol-vehicle) ·
+[Ground stations and SDKs](#ground-stations-and-sdks-mavsdk-mavproxy) · [Mocap over Zenoh](#mocap-over-zenoh) ·
 [Flying](#flying-pvtol-demo-and-pvtol-fly) · [Real autopilots](#real-autopilots-arducopter-and-px4-sitl) ·
 [Logs](#logs-record-import-replay) · [Reliability](#reliability) ·
 [Development](#development)
