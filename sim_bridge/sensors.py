@@ -120,11 +120,17 @@ class BatteryParams:
     critical_pct: float = 10.0
     """Below this remaining charge [%] arming is refused and SYS_STATUS reports critical."""
     initial_pct: float = 100.0
+    thrust_follows_voltage: bool = False
+    """Motor thrust at a given command scales with (V / V_ref)^2 (a brushless motor's speed goes with the voltage,
+    its thrust with the speed squared), V_ref = the full pack at hover current, so a full pack hovers as before and
+    an empty one gives (cell_empty_v / cell_full_v)^2 of it. Off by default: every flight metric stays as it was."""
 
     def __post_init__(self) -> None:
         if isinstance(self.cells, bool) or not isinstance(self.cells, int) or not 1 <= self.cells <= 14:
             raise ValueError(f"cells must be an integer in [1, 14], got {self.cells!r}")
-        _check_nonneg(self, [f.name for f in fields(self) if f.name != "cells"])
+        if not isinstance(self.thrust_follows_voltage, bool):
+            raise ValueError(f"thrust_follows_voltage must be true or false, got {self.thrust_follows_voltage!r}")
+        _check_nonneg(self, [f.name for f in fields(self) if f.name not in ("cells", "thrust_follows_voltage")])
         if self.capacity_mah <= 0:
             raise ValueError(f"capacity_mah must be > 0, got {self.capacity_mah!r}")
         if self.cell_empty_v >= self.cell_full_v:
@@ -160,6 +166,14 @@ class Battery:
         p = self._p
         ocv = p.cells * (p.cell_empty_v + (p.cell_full_v - p.cell_empty_v) * self.remaining)
         return ocv - self.current_a * p.internal_resistance_ohm
+
+    def thrust_scale(self) -> float:
+        """Thrust per motor command relative to a full pack at hover (1.0 unless ``thrust_follows_voltage``)."""
+        p = self._p
+        if not p.thrust_follows_voltage:
+            return 1.0
+        ref = p.cells * p.cell_full_v - (p.idle_current_a + p.hover_current_a) * p.internal_resistance_ohm
+        return (self.voltage_v / ref) ** 2 if ref > 0 else 1.0
 
     def update(self, dt: float, thrust_ratio: float, armed: bool) -> None:
         """Advance ``dt`` [s] at ``thrust_ratio`` = u1 / (m g)."""

@@ -85,6 +85,7 @@ class VehicleSim:
         self.estimator = AttitudeEstimator(cfg.sensors)
         self._bias = cfg.sensors.attitude_bias_rad
         self.battery = Battery(cfg.battery)
+        self._thrust_scale = self.battery.thrust_scale()
         self._mg = plant_params.m * plant_params.g
         self._J = cfg.airframe.autopilot_inertia_kgm2
         self._fmax = plant_params.f_max
@@ -121,7 +122,7 @@ class VehicleSim:
              if self.powered else None)
         if d is not None and d.motors_on:
             thrust = d.thrust
-            u1 = af.motor.force(self.autopilot.actuator(thrust))
+            u1 = af.motor.force(self.autopilot.actuator(thrust)) * self._thrust_scale
             if af.on_ground:
                 # resting on its legs: the ground holds the attitude, so no torque is commanded (and the integral is
                 # reset, as PX4 does while landed); the attitude loop takes over at lift-off
@@ -155,6 +156,7 @@ class VehicleSim:
         steps = self.steps = self.steps + 1
         if steps % _BATTERY_EVERY == 0:
             self.battery.update(dt * _BATTERY_EVERY, (af.f1 + af.f2) / self._mg, d is not None and d.motors_on)
+            self._thrust_scale = self.battery.thrust_scale()
         est = self.estimator
         self.est = (0.0, af.th + self._bias, 0.0, af.thd) if not est.noisy else est.estimate(af.th, af.thd)
         if af.impacts != self._impacts:
