@@ -6,7 +6,9 @@ Boot rates (``boot_rates_hz``), from the real sources:
   ``ROMFS/px4fmu_common/init.d-posix/px4-rc.mavlink``) runs in MAVLINK_MODE_ONBOARD, whose defaults are
   ``Mavlink::configure_streams_to_default`` (``src/modules/mavlink/mavlink_main.cpp``, ``case MAVLINK_MODE_ONBOARD``):
   HIGHRES_IMU 50, LOCAL_POSITION_NED 30, ATTITUDE 100, ATTITUDE_QUATERNION 50, ATTITUDE_TARGET 10,
-  EXTENDED_SYS_STATE 5, SYS_STATUS 5 Hz (and many this vehicle has no data for: ODOMETRY, TIMESYNC, ...); the
+  EXTENDED_SYS_STATE 5, SYS_STATUS 5, ALTITUDE 10, VFR_HUD 10, BATTERY_STATUS 0.5, HOME_POSITION 0.5 and
+  GLOBAL_POSITION_INT 50 Hz (the last two send only with a global position, ``sim_bridge.home``; and many this
+  vehicle has no data for: ODOMETRY, TIMESYNC, ...); the
   HEARTBEAT at 1 Hz. HIL_STATE_QUATERNION is not in the list (the vehicle does not send it at all). Measured on the
   real PX4 SIH SITL (instance 5, onboard link): the same set at those rates.
 - **ArduPilot Copter**: every ``MAVn_*`` (formerly ``SRn_*``) stream rate defaults to 0 for Copter
@@ -14,9 +16,12 @@ Boot rates (``boot_rates_hz``), from the real sources:
   HEARTBEAT goes out unasked (``GCS_MAVLINK::initialise_message_intervals_from_streamrates``, GCS_Common.cpp, sets
   it to 1000 ms on every link); STATUSTEXT and command replies are not streams. The groups this vehicle emulates
   (``STREAM_*_msgs[]`` in GCS_MAVLink_Parameters.cpp): EXTRA1 holds ATTITUDE (``MAV1_EXTRA1``), POSITION holds
-  LOCAL_POSITION_NED (``MAV1_POSITION``), EXTENDED_STATUS holds SYS_STATUS (``MAV1_EXT_STAT``); the parameters
-  (INT16, Hz) are read once at boot (``GCS_MAVLINK::update_send``). EXTENDED_SYS_STATE, ATTITUDE_QUATERNION,
-  ATTITUDE_TARGET and HIGHRES_IMU are in no group: only SET_MESSAGE_INTERVAL starts them.
+  LOCAL_POSITION_NED and GLOBAL_POSITION_INT (``MAV1_POSITION``), EXTENDED_STATUS holds SYS_STATUS
+  (``MAV1_EXT_STAT``), EXTRA2 VFR_HUD (``MAV1_EXTRA2``), EXTRA3 BATTERY_STATUS and EKF_STATUS_REPORT
+  (``MAV1_EXTRA3``); the parameters (INT16, Hz) are read once at boot (``GCS_MAVLINK::update_send``).
+  EXTENDED_SYS_STATE, ATTITUDE_QUATERNION, ATTITUDE_TARGET, HIGHRES_IMU and HOME_POSITION are in no group: only
+  SET_MESSAGE_INTERVAL starts them. Streams one flavour lacks (``sim_bridge.extra_telemetry.FLAVOUR_ONLY``) are
+  DENIED by the other.
 - ``[telemetry] defaults = "always_on"`` restores this vehicle's old, kinder defaults for both flavours (ATTITUDE
   100, ATTITUDE_QUATERNION 100, LOCAL_POSITION_NED 30, ATTITUDE_TARGET 10, SYS_STATUS 1, EXTENDED_SYS_STATE 5);
   a rate set in ``[telemetry]`` overrides either.
