@@ -29,14 +29,12 @@ async def connect(address: str, timeout_s: float = 10.0):
     return sdk, drone
 
 
-async def offboard_attitude(address: str, out: list[str]) -> None:
-    """examples/offboard_attitude.py: arm, one attitude setpoint, start offboard at once, roll +-30 at 60 %."""
-    sdk, drone = await connect(address)
-    action, offboard = ActionAsync(drone), OffboardAsync(drone)
+async def _arm_and_start(action, offboard, initial_setpoint, out: list[str]) -> bool:
+    """The examples' common opening: arm, the initial setpoint (an awaitable), start offboard; on failure disarm."""
     out.append("-- Arming")
     await action.arm()
     out.append("-- Setting initial setpoint")
-    await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.0))
+    await initial_setpoint
     out.append("-- Starting offboard")
     try:
         await offboard.start()
@@ -44,6 +42,15 @@ async def offboard_attitude(address: str, out: list[str]) -> None:
         out.append(f"Starting offboard mode failed with error code: {error.result.name}")
         out.append("-- Disarming")
         await action.disarm()
+        return False
+    return True
+
+
+async def offboard_attitude(address: str, out: list[str]) -> None:
+    """examples/offboard_attitude.py: arm, one attitude setpoint, start offboard at once, roll +-30 at 60 %."""
+    sdk, drone = await connect(address)
+    offboard = OffboardAsync(drone)
+    if not await _arm_and_start(ActionAsync(drone), offboard, offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.0)), out):
         return
     out.append("-- Roll 30 at 60% thrust")
     await offboard.set_attitude(Attitude(30.0, 0.0, 0.0, 0.6))
@@ -65,18 +72,9 @@ async def offboard_attitude(address: str, out: list[str]) -> None:
 async def offboard_attitude_rate(address: str, out: list[str]) -> None:
     """The offboard_velocity_body.py flow with body rates: arm, zero rates, start, climb, pitch, level, stop."""
     sdk, drone = await connect(address)
-    action, offboard = ActionAsync(drone), OffboardAsync(drone)
-    out.append("-- Arming")
-    await action.arm()
-    out.append("-- Setting initial setpoint")
-    await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.0))
-    out.append("-- Starting offboard")
-    try:
-        await offboard.start()
-    except OffboardError as error:
-        out.append(f"Starting offboard mode failed with error code: {error.result.name}")
-        out.append("-- Disarming")
-        await action.disarm()
+    offboard = OffboardAsync(drone)
+    initial = offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.0))
+    if not await _arm_and_start(ActionAsync(drone), offboard, initial, out):
         return
     out.append("-- Climb at 60% thrust")
     await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.6))
