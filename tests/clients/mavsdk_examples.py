@@ -11,9 +11,11 @@ Each returns the lines it printed, so a test can check the path it took.
 from __future__ import annotations
 
 import asyncio
+import json
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync, MavlinkMessage
 from mavsdk.asyncio.plugins.offboard import Attitude, AttitudeRate, OffboardAsync, OffboardError
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
@@ -93,12 +95,21 @@ async def offboard_attitude_rate(address: str, out: list[str]) -> None:
     sdk.destroy()
 
 
-async def health(address: str, settle_s: float = 2.5):
-    """``telemetry.health()`` after ``settle_s`` of telemetry (SYS_STATUS at 5 Hz on PX4; ArduPilot is asked)."""
+async def health(address: str, settle_s: float = 2.5, origin: tuple[int, int, int] | None = None):
+    """``telemetry.health()`` after ``settle_s`` of telemetry (SYS_STATUS at 5 Hz on PX4; ArduPilot is asked).
+
+    ``origin`` (lat, lon [1e-7 deg], alt [mm]): first set the global origin with SET_GPS_GLOBAL_ORIGIN through
+    MAVSDK's ``mavlink_direct`` plugin, as an indoor setup does; returns ``(health, home or None)``."""
     sdk, drone = await connect(address)
     tel = TelemetryAsync(drone)
+    if origin is not None:
+        fields = {"target_system": 1, "latitude": origin[0], "longitude": origin[1], "altitude": origin[2],
+                  "time_usec": 0}
+        await MavlinkDirectAsync(drone).send_message(
+            MavlinkMessage("SET_GPS_GLOBAL_ORIGIN", 0, 0, 1, 1, json.dumps(fields)))
     await tel.set_rate_health(5.0)  # ArduPilot sends SYS_STATUS only when asked (MAV1_EXT_STAT = 0)
     await asyncio.sleep(settle_s)
     h = await tel.health()
+    home = await tel.home() if h.is_home_position_ok else None
     sdk.destroy()
-    return h
+    return h, home

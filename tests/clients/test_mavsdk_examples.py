@@ -99,7 +99,7 @@ def test_health_is_as_the_real_autopilot_reports_it_indoors(autopilot):
     cfg, port = vehicle_config(autopilot, lockstep=False)
     v = start_vehicle(cfg)
     try:
-        h = asyncio.run(asyncio.wait_for(health(f"udpin://127.0.0.1:{port}"), 30.0))
+        h, _home = asyncio.run(asyncio.wait_for(health(f"udpin://127.0.0.1:{port}"), 30.0))
     finally:
         v.stop()
         v.close()
@@ -108,3 +108,20 @@ def test_health_is_as_the_real_autopilot_reports_it_indoors(autopilot):
     assert not h.is_global_position_ok and not h.is_home_position_ok
     if autopilot == "px4":  # LOCAL_POSITION_NED streams unasked at 30 Hz; ArduPilot's POSITION group is off
         assert h.is_local_position_ok
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_home_is_set_once_the_global_origin_is(autopilot):
+    """SET_GPS_GLOBAL_ORIGIN (sent with MAVSDK's mavlink_direct) gives both autopilots a global position and a home
+    at the current position (``sim_bridge.home``); MAVSDK's home-position retry (REQUEST_MESSAGE every 2 s) gets it."""
+    cfg, port = vehicle_config(autopilot, lockstep=False)
+    v = start_vehicle(cfg)
+    try:
+        h, home = asyncio.run(asyncio.wait_for(
+            health(f"udpin://127.0.0.1:{port}", settle_s=4.5, origin=(473977420, 85455940, 488000)), 30.0))
+    finally:
+        v.stop()
+        v.close()
+    assert h.is_home_position_ok and home is not None
+    assert home.latitude_deg == pytest.approx(47.397742, abs=1e-5)
+    assert home.absolute_altitude_m == pytest.approx(488.0, abs=0.1)
