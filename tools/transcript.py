@@ -8,9 +8,10 @@ simulated vehicle honest without a SITL binary.
 
 What the script asks, in order (``STEPS``): the heartbeat; which telemetry comes unasked; SET_MESSAGE_INTERVAL for
 the streams the loop needs (and an absurdly fast one: is it capped?); the parameters the loop reads; a parameter
-that does not exist; the offboard mode without a setpoint stream; after 1.5 s of idle setpoints, the offboard mode,
-arming in it, the landed state at thrust 0 on the ground, what the autopilot does when the setpoints stop (offboard
-loss), disarming; the autopilot's LAND mode. Each step records
+that does not exist; what a ground station asks besides flying (``tools.transcript_clients``: PING, mission counts,
+MAVFTP, an unknown PARAM_SET, HOME_POSITION, the pre-arm bit); the offboard mode without a setpoint stream; after
+1.5 s of idle setpoints, the offboard mode, arming in it, the landed state at thrust 0 on the ground, what the
+autopilot does when the setpoints stop (offboard loss), disarming; the autopilot's LAND mode. Each step records
 ACK results by name, rates as classes (``none``, ``<1 Hz``, ``~N Hz`` rounded), parameter values and types, and the
 mode the heartbeat shows: what a client acts on, not timings to the millisecond.
 """
@@ -26,6 +27,7 @@ from pathlib import Path
 from interfaces.mavlink import mavlink as M
 from interfaces.mavlink import mavutil
 from offboard import autopilot_flavour as af
+from tools.transcript_clients import client_steps
 
 QUIET = {"HEARTBEAT", "STATUSTEXT", "COMMAND_ACK", "PARAM_VALUE", "TIMESYNC", "BAD_DATA", "MESSAGE_INTERVAL"}
 """Messages that are not telemetry streams (or that the probe itself provoked)."""
@@ -173,6 +175,7 @@ def record(connstr: str, *, prearm_timeout_s: float = 60.0) -> dict:
         for name in PARAMS.get(flavour, ()):
             steps[f"param {name}"] = probe.param(name)
         steps["param PVTOL_NO_SUCH"] = probe.param("PVTOL_NO_SUCH")
+        steps.update(client_steps(probe))
         wait_prearm(probe, prearm_timeout_s)
         off = af.offboard_mode_params(flavour)
         ack = probe.command(M.MAV_CMD_DO_SET_MODE, *off)

@@ -160,6 +160,8 @@ def _bench_telemetry(messages: int, autopilot: str) -> dict:
         total_n = 0
         for _key, (mid, name) in STREAM_IDS.items():
             build = v._builders[mid]
+            if build() is None:
+                continue  # nothing to send in this state (HOME_POSITION without a home, ...)
             samples = []
             for _ in range(n // 50):
                 t0 = clock()
