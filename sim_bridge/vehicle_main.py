@@ -167,7 +167,8 @@ class SimVehicle:
         self._handlers.update(self.services.handlers)
 
     def _fresh_streams(self) -> tuple[RateScheduler, LockstepSync]:
-        """Stream rates and lockstep state as at boot (the flavour's defaults, nothing asked, no answer seen)."""
+        """Stream rates, lockstep state and home as at boot (the flavour's defaults, nothing asked, no answer seen, no
+        global origin)."""
         cfg = self.cfg
         self.home = HomeState()
         self.streams = StreamControl(
