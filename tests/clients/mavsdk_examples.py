@@ -48,11 +48,21 @@ async def _arm_and_start(action, offboard, initial_setpoint, out: list[str]) -> 
     return True
 
 
+async def _stop(offboard, out: list[str]) -> None:
+    """The examples' common ending: stop offboard (MAVSDK switches to Hold), report a failure."""
+    out.append("-- Stopping offboard")
+    try:
+        await offboard.stop()
+    except OffboardError as error:
+        out.append(f"Stopping offboard mode failed with error code: {error.result.name}")
+
+
 async def offboard_attitude(address: str, out: list[str]) -> None:
     """examples/offboard_attitude.py: arm, one attitude setpoint, start offboard at once, roll +-30 at 60 %."""
     sdk, drone = await connect(address)
     offboard = OffboardAsync(drone)
     if not await _arm_and_start(ActionAsync(drone), offboard, offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.0)), out):
+        sdk.destroy()
         return
     out.append("-- Roll 30 at 60% thrust")
     await offboard.set_attitude(Attitude(30.0, 0.0, 0.0, 0.6))
@@ -63,11 +73,7 @@ async def offboard_attitude(address: str, out: list[str]) -> None:
     out.append("-- Roll 0 at 60% thrust")
     await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.6))
     await asyncio.sleep(2)
-    out.append("-- Stopping offboard")
-    try:
-        await offboard.stop()
-    except OffboardError as error:
-        out.append(f"Stopping offboard mode failed with error code: {error.result.name}")
+    await _stop(offboard, out)
     sdk.destroy()
 
 
@@ -77,6 +83,7 @@ async def offboard_attitude_rate(address: str, out: list[str]) -> None:
     offboard = OffboardAsync(drone)
     initial = offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.0))
     if not await _arm_and_start(ActionAsync(drone), offboard, initial, out):
+        sdk.destroy()
         return
     out.append("-- Climb at 60% thrust")
     await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, 0.6))
@@ -87,11 +94,7 @@ async def offboard_attitude_rate(address: str, out: list[str]) -> None:
     out.append("-- Pitch down at 5 deg/s")
     await offboard.set_attitude_rate(AttitudeRate(0.0, -5.0, 0.0, 0.55))
     await asyncio.sleep(1)
-    out.append("-- Stopping offboard")
-    try:
-        await offboard.stop()
-    except OffboardError as error:
-        out.append(f"Stopping offboard mode failed with error code: {error.result.name}")
+    await _stop(offboard, out)
     sdk.destroy()
 
 

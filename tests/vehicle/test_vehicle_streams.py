@@ -146,15 +146,18 @@ def test_ardupilot_message_interval_limits(realtime):
 def test_px4_onboard_link_streams_and_ignores_request_data_stream(realtime):
     """PX4 mavlink_main.cpp ``configure_streams_to_default`` for MAVLINK_MODE_ONBOARD: ATTITUDE 100,
     ATTITUDE_QUATERNION 50, HIGHRES_IMU 50, LOCAL_POSITION_NED 30, ATTITUDE_TARGET 10, EXTENDED_SYS_STATE 5,
-    SYS_STATUS 5 Hz; mavlink_receiver.cpp does not handle REQUEST_DATA_STREAM."""
+    SYS_STATUS 5, ALTITUDE 10, VFR_HUD 10, BATTERY_STATUS 0.5 Hz (HOME_POSITION and GLOBAL_POSITION_INT need a global
+    position: none indoors); mavlink_receiver.cpp does not handle REQUEST_DATA_STREAM."""
     v, c = realtime("px4")
     c.conn.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_ALL, 0, 0)  # ignored
-    n = _count(c, 2.0)
+    secs = 2.5  # not a whole number of heartbeat periods: a 1 Hz message never sits on the window's edge
+    n = _count(c, secs)
     expect = {"ATTITUDE": 100, "ATTITUDE_QUATERNION": 50, "HIGHRES_IMU": 50, "LOCAL_POSITION_NED": 30,
-              "ATTITUDE_TARGET": 10, "EXTENDED_SYS_STATE": 5, "SYS_STATUS": 5, "HEARTBEAT": 1}
+              "ATTITUDE_TARGET": 10, "EXTENDED_SYS_STATE": 5, "SYS_STATUS": 5, "HEARTBEAT": 1, "ALTITUDE": 10,
+              "VFR_HUD": 10, "BATTERY_STATUS": 0.5}
     for name, hz in expect.items():
-        assert 2.0 * hz * 0.7 <= n[name] <= 2.0 * hz * 1.2 + 1, (name, n[name], n)
-    assert "HIL_STATE_QUATERNION" not in n
+        assert secs * hz * 0.7 <= n[name] <= secs * hz * 1.2 + 1, (name, n[name], n)
+    assert "HIL_STATE_QUATERNION" not in n and "HOME_POSITION" not in n and "GLOBAL_POSITION_INT" not in n
 
 
 def test_ardupilot_lockstep_sync_runs_without_a_request_and_cannot_be_stopped():
