@@ -28,7 +28,9 @@ Boot rates (``boot_rates_hz``), from the real sources:
 - **Lockstep** (our own invention, docs/contracts.md): the sync point is the ATTITUDE emission, so in lockstep
   ATTITUDE is on from boot at ``telemetry.attitude_hz`` (default 100 Hz) in both flavours, as if the client had
   requested it before the first sync; it cannot be switched off there (SET_MESSAGE_INTERVAL -1 is DENIED, a
-  REQUEST_DATA_STREAM stop leaves it on). Everything else follows the flavour.
+  REQUEST_DATA_STREAM stop leaves it on). The ground-station streams of ``sim_bridge.extra_telemetry`` (BATTERY_STATUS,
+  VFR_HUD, ALTITUDE, ...) are off at boot in lockstep (on request as usual): extra traffic at every sync point made
+  the loop's start-up timing, and so lockstep flights, vary. Everything else follows the flavour.
 
 Changes (``StreamControl``):
 
@@ -51,7 +53,7 @@ import logging
 import math
 
 from interfaces.mavlink import mavlink
-from sim_bridge.extra_telemetry import FLAVOUR_ONLY
+from sim_bridge.extra_telemetry import EXTRA_STREAM_IDS, FLAVOUR_ONLY
 from sim_bridge.telemetry import RateScheduler
 from sim_bridge.telemetry_messages import STREAM_IDS
 
@@ -142,6 +144,12 @@ def boot_rates_hz(cfg, params, *, lockstep: bool) -> dict[str, float]:
         for param, keys in ARDUPILOT_GROUPS.values():
             for key in keys:
                 rates[key] = _ap_group_hz(int(params.get(param)))
+    if lockstep:
+        # The sync datagrams stay what they were before these streams existed: more traffic at each sync point
+        # shifts when the loop's start-up parameter reads complete against its ticks, and lockstep flights must
+        # repeat exactly (tests/e2e test_lockstep_flights_are_deterministic). A client asks for them if it wants.
+        for key in EXTRA_STREAM_IDS:
+            rates[key] = 0.0
     for key in rates:
         value = getattr(tel, key)
         if value is not None:
