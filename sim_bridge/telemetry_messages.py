@@ -15,6 +15,8 @@ import math
 
 from interfaces.frames import ned_from_planar, quat_conjugate, quat_from_euler, rotate
 from interfaces.mavlink import mavlink
+from sim_bridge.extra_telemetry import EXTRA_STREAM_IDS, ExtraTelemetry
+from sim_bridge.health import sys_status_bits
 
 __all__ = ["TelemetryMessages", "STREAM_IDS", "LK_POSE_SEQ_NAME", "LK_POSE_SEQ_WIRE"]
 
@@ -36,19 +38,11 @@ STREAM_IDS = {
     "attitude_target_hz": (ID_ATTITUDE_TARGET, "ATTITUDE_TARGET"),
     "highres_imu_hz": (ID_HIGHRES_IMU, "HIGHRES_IMU"),
     "attitude_quaternion_hz": (ID_ATTITUDE_QUATERNION, "ATTITUDE_QUATERNION"),
+    **EXTRA_STREAM_IDS,
     "attitude_hz": (ID_ATTITUDE, "ATTITUDE"),
 }
 """Telemetry streams in emission order at a sync point (ATTITUDE, the sync message, last)."""
 
-_SENSORS = (
-    M.MAV_SYS_STATUS_SENSOR_3D_GYRO
-    | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-    | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
-    | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
-    | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-    | M.MAV_SYS_STATUS_SENSOR_BATTERY
-)
 LK_POSE_SEQ_NAME = "lk_pose_seq"
 LK_POSE_SEQ_WIRE = LK_POSE_SEQ_NAME.encode()[:10]
 """docs/contracts.md names it "lk_pose_seq", but NAMED_VALUE_INT.name is char[10]: the wire carries "lk_pose_se"."""
@@ -71,6 +65,7 @@ class TelemetryMessages:
             ID_HIGHRES_IMU: self.highres_imu,
             ID_SYS_STATUS: self.sys_status,
             ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            **ExtraTelemetry(vehicle).builders,
         }
 
     def lk_seq(self, t_ms: int):
@@ -161,11 +156,12 @@ class TelemetryMessages:
         )
 
     def sys_status(self):
-        b = self._v.sim.battery
-        health = _SENSORS if not b.critical else _SENSORS & ~M.MAV_SYS_STATUS_SENSOR_BATTERY
+        v = self._v
+        b = v.sim.battery
+        present, enabled, health = sys_status_bits(v.flavour.name, v.autopilot, v.params, v.sim.t)
         return self._enc.sys_status_encode(
-            _SENSORS,
-            _SENSORS,
+            present,
+            enabled,
             health,
             100,
             int(b.voltage_v * 1000),
