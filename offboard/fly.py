@@ -31,8 +31,12 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
         abort_requested: Callable[[], bool] = lambda: False, stop_requested: Callable[[], bool] = lambda: False,
         on_status: Callable[[dict], None] | None = None,
         on_ready: Callable[[], None] | None = None, max_duration_s: float | None = None,
-        zenoh_config_file: str | None = None) -> FlightResult:
-    """Fly ``cfg`` (see ``offboard.config``) and return the result; the flight log is at ``result.log_path``."""
+        zenoh_config_file: str | None = None, transport=None, session=None) -> FlightResult:
+    """Fly ``cfg`` (see ``offboard.config``) and return the result; the flight log is at ``result.log_path``.
+
+    ``transport`` / ``session``: a MAVLink transport and a Zenoh-shaped session to use instead of opening
+    ``cfg.mavlink.connstr`` and ``cfg.zenoh`` (``tools.memory_flight``: both in memory); the caller closes them.
+    """
     # The loop shares the GIL with the link reader, the Zenoh callback and the log writer: a short switch interval
     # bounds how long a send waits to get it back (5 ms by default, a whole tick at 250 Hz).
     sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
@@ -48,14 +52,15 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
         cfg_dict = config_to_dict(cfg)
         cfg_dict["mission_repr"] = repr(mission)
         log.log_config(cfg_dict)
-        session = stack.enter_context(open_session(listen=cfg.zenoh.listen, connect=connect,
-                                                   config_file=zenoh_config_file))
+        if session is None:
+            session = stack.enter_context(open_session(listen=cfg.zenoh.listen, connect=connect,
+                                                       config_file=zenoh_config_file))
         mocap = stack.enter_context(MocapInput(session, cfg.body, fmt=cfg.zenoh.pose_format,
                                                ros2_key=cfg.zenoh.ros2_key or None, clock_ns=time.time_ns))
         link = stack.enter_context(MavlinkLink(
             m.connstr, source_system=m.system_id, source_component=m.component_id, target_system=m.target_system,
             target_component=m.target_component, flavour=m.flavour, signing_key=key,
-            require_signing=m.require_signing))
+            require_signing=m.require_signing, transport=transport))
         if cfg.lockstep:
             ticker = LockstepTicker(link, mocap, cfg.dt_min_s, cfg.dt_max_s, resend_s=cfg.lockstep_resend_s)
         else:

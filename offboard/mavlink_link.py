@@ -152,6 +152,8 @@ class MavlinkLink:
     ``heartbeat_type`` defaults to MAV_TYPE_ONBOARD_CONTROLLER (autopilot MAV_AUTOPILOT_INVALID), as PX4 expects of
     a companion computer. ``timesync_period_s`` (off by default) sends our own TIMESYNC requests to estimate the
     offset/RTT shown in the snapshot. ``on_statustext`` is called from the reader thread with each ``StatusText``.
+    ``transport``: a ready ``offboard.link_transport``-shaped transport to use instead of opening ``connstr`` (then
+    only a label), e.g. ``offboard.memory_transport.MemoryTransport``.
     """
 
     def __init__(
@@ -174,6 +176,7 @@ class MavlinkLink:
         statustext_depth: int = 32,
         on_statustext: Callable[[StatusText], None] | None = None,
         timesync_period_s: float | None = None,
+        transport=None,
     ) -> None:
         for name, value, lo in (
             ("source_system", source_system, 1),
@@ -215,14 +218,19 @@ class MavlinkLink:
         self._on_statustext = on_statustext
         self._ts_period = timesync_period_s
 
-        try:
-            conn = mavutil.mavlink_connection(
-                connstr, source_system=source_system, source_component=source_component
-            )
-        except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
-            raise LinkError(f"cannot open MAVLink connection {connstr!r}: {exc}") from exc
+        if transport is not None:  # e.g. offboard.memory_transport (campaign flights in one process)
+            conn = None
+        else:
+            try:
+                conn = mavutil.mavlink_connection(
+                    connstr, source_system=source_system, source_component=source_component
+                )
+            except Exception as exc:  # pymavlink raises OSError, ValueError, serial errors...
+                raise LinkError(f"cannot open MAVLink connection {connstr!r}: {exc}") from exc
         self._conn = conn
-        if isinstance(conn, mavutil.mavudp):
+        if transport is not None:
+            self._transport = transport
+        elif isinstance(conn, mavutil.mavudp):
             server = bool(conn.udp_server)
             dest = None if server else conn.destination_addr
             self._transport = UdpTransport(conn.port, dest, learn_peer=server or bool(conn.broadcast))
@@ -275,6 +283,9 @@ class MavlinkLink:
         self._t0 = clock()
         self._closed = False
         self._stop = threading.Event()
+        attach = getattr(self._transport, "attach", None)
+        if attach is not None:  # a transport that delivers by itself (in memory) feeds the parser on its own thread
+            attach(self._ingest)
         self._thread = threading.Thread(target=self._reader, name="mavlink-link-reader", daemon=True)
         self._thread.start()
 

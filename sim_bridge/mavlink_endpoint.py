@@ -188,7 +188,9 @@ class MavlinkEndpoint:
         signing_key_file: str | None = None,
         require_signing: bool = False,
         unsigned_allowed: Iterable[int] = (),
+        main_link: Link | None = None,
     ) -> None:
+        """``main_link``: a ready link to use instead of opening ``connstr`` (e.g. ``sim_bridge.memory_link``)."""
         self.encoder = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self.signing = self.encoder.signing
         """The signing state shared by the encoder and every link's parser (see the module docstring)."""
@@ -200,7 +202,8 @@ class MavlinkEndpoint:
         self.links: list[Link] = []
         key = self._load_key(signing_key_file) if signing_key_file else None
         try:
-            self._add_link(self._open_main(connstr, udp_local_port, peer_timeout_s, system_id, component_id))
+            self._add_link(main_link if main_link is not None else
+                           self._open_main(connstr, udp_local_port, peer_timeout_s, system_id, component_id))
             if tcp_port is not None:
                 conn = mavutil.mavlink_connection(
                     f"tcpin:{tcp_bind}:{int(tcp_port)}", source_system=system_id, source_component=component_id

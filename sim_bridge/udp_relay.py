@@ -111,6 +111,63 @@ def sync_time_ms(data: bytes) -> int | None:
     return None
 
 
+class RelayFates:
+    """The fate of each datagram, drawn as the module docstring says (seeded by content and occurrence): what
+    :class:`LossyRelay` does between sockets and ``sim_bridge.memory_relay.MemoryRelay`` in memory, with the same
+    arguments and counters."""
+
+    def __init__(self, *, loss_up: float = 0.0, loss_down: float = 0.0, duplicate_p: float = 0.0,
+                 reorder_p: float = 0.0, seed: int = 0) -> None:
+        self.loss = {"up": _check_p("loss_up", loss_up), "down": _check_p("loss_down", loss_down)}
+        self.duplicate_p = _check_p("duplicate_p", duplicate_p)
+        self.reorder_p = _check_p("reorder_p", reorder_p)
+        self.seed = int(seed)
+        self.counters = RelayCounters()
+        self._seen: dict[str, Counter] = {d: Counter() for d in DIRECTIONS}
+        self._sync_ms = -1
+        """time_boot_ms of the newest lockstep sync seen downlink (-1: none yet, or not a lockstep vehicle)."""
+        self._blocked: dict[str, frozenset[int]] = {d: frozenset() for d in DIRECTIONS}
+
+    def block(self, direction: str, msg_ids) -> None:
+        """From now on drop every frame of these message ids in ``direction`` (counted in ``blocked``); an empty set
+        lifts the block. A link that loses one stream only (e.g. a router filtering HEARTBEAT) is a real failure
+        that random loss does not produce."""
+        if direction not in DIRECTIONS:
+            raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
+        self._blocked[direction] = frozenset(int(m) for m in msg_ids)
+
+    def _rng(self, direction: str, data: bytes) -> random.Random:
+        if direction == "down" and (t_ms := sync_time_ms(data)) is not None and t_ms != self._sync_ms:
+            # a new sync point: occurrences are counted per sync window (see the module docstring)
+            self._sync_ms = t_ms
+            for seen in self._seen.values():
+                seen.clear()
+        key = _content_key(data)
+        digest = hashlib.blake2b(key, digest_size=16).hexdigest()
+        n = self._seen[direction][digest]
+        self._seen[direction][digest] = n + 1
+        return random.Random(f"{self.seed}:{direction}:{self._sync_ms}:{digest}:{n}")
+
+    def decide(self, direction: str, data: bytes) -> tuple[int, bool, float]:
+        """A datagram arrived: (copies to forward, 0 if dropped or blocked; whether it may be held back for
+        reordering; its jitter draw in [0, 1)), counted in ``received``/``blocked``/``dropped``/``duplicated``."""
+        c = self.counters
+        c.received[direction] += 1
+        if self._blocked[direction] and frame_msg_id(data) in self._blocked[direction]:
+            c.blocked[direction] += 1
+            return 0, False, 0.0
+        rng = self._rng(direction, data)
+        # Always draw all four numbers so each decision is independent of the others' configuration.
+        r_loss, r_dup, r_reo, r_jit = rng.random(), rng.random(), rng.random(), rng.random()
+        if r_loss < self.loss[direction]:
+            c.dropped[direction] += 1
+            return 0, False, 0.0
+        copies = 2 if r_dup < self.duplicate_p else 1
+        if copies == 2:
+            c.duplicated[direction] += 1
+        return copies, r_reo < self.reorder_p, r_jit
+
+
 class LossyRelay:
     """Relay UDP datagrams between a vehicle (sending to ``listen_port``) and an offboard endpoint (``forward_to``).
 
@@ -123,15 +180,13 @@ class LossyRelay:
     def __init__(self, listen_port: int, forward_to: tuple[str, int], *, loss_up: float = 0.0,
                  loss_down: float = 0.0, latency_s: float = 0.0, jitter_s: float = 0.0, duplicate_p: float = 0.0,
                  reorder_p: float = 0.0, seed: int = 0, host: str = "127.0.0.1") -> None:
-        self.loss = {"up": _check_p("loss_up", loss_up), "down": _check_p("loss_down", loss_down)}
-        self.duplicate_p = _check_p("duplicate_p", duplicate_p)
-        self.reorder_p = _check_p("reorder_p", reorder_p)
+        self.fates = RelayFates(loss_up=loss_up, loss_down=loss_down, duplicate_p=duplicate_p, reorder_p=reorder_p,
+                                seed=seed)
         if not (latency_s >= 0 and jitter_s >= 0):
             raise ValueError(f"latency_s and jitter_s must be >= 0, got {latency_s!r}, {jitter_s!r}")
         self.latency_s, self.jitter_s = float(latency_s), float(jitter_s)
-        self.seed = int(seed)
         self.forward_to = forward_to
-        self.counters = RelayCounters()
+        self.counters = self.fates.counters
         # Socket facing the vehicle (it sends to listen_port) and socket facing the offboard side.
         self._vsock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._vsock.bind((host, listen_port))
@@ -140,15 +195,11 @@ class LossyRelay:
         for s in (self._vsock, self._osock):  # bursts (a lockstep sync is several datagrams) must not overflow
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._vehicle_addr: tuple[str, int] | None = None
-        self._seen: dict[str, Counter] = {d: Counter() for d in DIRECTIONS}
-        self._sync_ms = -1
-        """time_boot_ms of the newest lockstep sync seen downlink (-1: none yet, or not a lockstep vehicle)."""
         self._queue: list = []  # heap of (release_time, order, direction, data)
         self._order = itertools.count()
         self._held: dict[str, tuple[float, bytes] | None] = {d: None for d in DIRECTIONS}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._blocked: dict[str, frozenset[int]] = {d: frozenset() for d in DIRECTIONS}
 
     @property
     def listen_port(self) -> int:
@@ -175,43 +226,17 @@ class LossyRelay:
         self._osock.close()
 
     def block(self, direction: str, msg_ids) -> None:
-        """From now on drop every frame of these message ids in ``direction`` (counted in ``blocked``); an empty set
-        lifts the block. A link that loses one stream only (e.g. a router filtering HEARTBEAT) is a real failure
-        that random loss does not produce."""
-        if direction not in DIRECTIONS:
-            raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
-        self._blocked[direction] = frozenset(int(m) for m in msg_ids)
+        """See :meth:`RelayFates.block`."""
+        self.fates.block(direction, msg_ids)
 
     # ------------------------------------------------------------------------------------------------ decisions
-    def _rng(self, direction: str, data: bytes) -> random.Random:
-        if direction == "down" and (t_ms := sync_time_ms(data)) is not None and t_ms != self._sync_ms:
-            # a new sync point: occurrences are counted per sync window (see the module docstring)
-            self._sync_ms = t_ms
-            for seen in self._seen.values():
-                seen.clear()
-        key = _content_key(data)
-        digest = hashlib.blake2b(key, digest_size=16).hexdigest()
-        n = self._seen[direction][digest]
-        self._seen[direction][digest] = n + 1
-        return random.Random(f"{self.seed}:{direction}:{self._sync_ms}:{digest}:{n}")
-
     def _accept(self, direction: str, data: bytes, now: float) -> None:
         c = self.counters
-        c.received[direction] += 1
-        if self._blocked[direction] and frame_msg_id(data) in self._blocked[direction]:
-            c.blocked[direction] += 1
-            return
-        rng = self._rng(direction, data)
-        # Always draw all four numbers so each decision is independent of the others' configuration.
-        r_loss, r_dup, r_reo, r_jit = rng.random(), rng.random(), rng.random(), rng.random()
-        if r_loss < self.loss[direction]:
-            c.dropped[direction] += 1
+        copies, hold, r_jit = self.fates.decide(direction, data)
+        if copies == 0:
             return
         release = now + self.latency_s + r_jit * self.jitter_s
-        copies = 2 if r_dup < self.duplicate_p else 1
-        if copies == 2:
-            c.duplicated[direction] += 1
-        if r_reo < self.reorder_p and self._held[direction] is None:
+        if hold and self._held[direction] is None:
             c.reordered[direction] += 1
             self._held[direction] = (release + REORDER_HOLD_S, data)
             if copies == 2:

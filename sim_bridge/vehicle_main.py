@@ -75,7 +75,11 @@ UNSIGNED_ACCEPTED = {
 class SimVehicle:
     """A running simulated vehicle (see the module docstring)."""
 
-    def __init__(self, cfg: VehicleConfig, *, stop_event: threading.Event | None = None) -> None:
+    def __init__(self, cfg: VehicleConfig, *, stop_event: threading.Event | None = None, main_link=None,
+                 session=None) -> None:
+        """``main_link`` / ``session``: a MAVLink link and a Zenoh-shaped session to use instead of opening
+        ``cfg.mavlink.connstr`` and ``cfg.zenoh`` (``tools.memory_flight``: both in memory; the session stays the
+        caller's)."""
         self.cfg = cfg
         self._stop = stop_event if stop_event is not None else threading.Event()
         self.sim = VehicleSim(cfg)
@@ -93,6 +97,7 @@ class SimVehicle:
         """World clock (physics, mocap) minus the autopilot's clock: 0 until a reboot restarts the latter."""
         self._thread: threading.Thread | None = None
         self._session = None
+        self._given_session = session
         self.mocap = None
         self.endpoint: MavlinkEndpoint | None = None
         self.counters = {
@@ -144,6 +149,7 @@ class SimVehicle:
                 signing_key_file=m.signing_key_file,
                 require_signing=m.require_signing,
                 unsigned_allowed=UNSIGNED_ACCEPTED.get(self.flavour.name, ()),
+                main_link=main_link,
             )
             if cfg.mocap.enabled:
                 self._open_mocap()
@@ -174,15 +180,17 @@ class SimVehicle:
             log.warning("sim_bridge.mocap_emulator is not available: running without mocap")
             return
         z = cfg.zenoh
-        try:
-            self._session = open_session(listen=z.listen, connect=z.connect, config_file=z.config_file)
-        except Exception as exc:  # zenoh raises its own error types
-            raise ValueError(
-                f"zenoh.listen/connect {list(z.listen)}/{list(z.connect)}: cannot open session: {exc}"
-            ) from None
+        session = self._given_session
+        if session is None:
+            try:
+                session = self._session = open_session(listen=z.listen, connect=z.connect, config_file=z.config_file)
+            except Exception as exc:  # zenoh raises its own error types
+                raise ValueError(
+                    f"zenoh.listen/connect {list(z.listen)}/{list(z.connect)}: cannot open session: {exc}"
+                ) from None
         mc = cfg.mocap
         self.mocap = MocapEmulator(
-            self._session,
+            session,
             mc.body,
             rate_hz=mc.rate_hz,
             latency_s=mc.latency_s,

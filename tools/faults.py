@@ -23,12 +23,9 @@ Flights run in worker processes, at most two at a time (two cores; each flight i
 
 from __future__ import annotations
 
-import contextlib
-import json
 import math
 import random
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -36,22 +33,17 @@ from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 
-import numpy as np
+from tools.fault_flight import (  # noqa: F401 - the flight itself lives there; these names stay importable here
+    FAULT_ANSWER_RESEND_S,
+    FAULT_RESEND_S,
+    FAULT_TIMEOUT_S,
+    build_mission,
+    fly_faulted,
+    log_facts,
+)
 
 LAWS = ("lb", "nlb", "ns", "hsc")
 REPORTED_HOVER = 0.5
-# Lockstep settings of a flight behind a *lossy* relay (the other relay faults keep the defaults), chosen so a lost
-# message costs a little wall time and never the determinism. A lost sync (ATTITUDE / NAMED_VALUE_INT, downlink) is
-# re-sent by the vehicle after FAULT_RESEND_S of wall time (default 0.1 s); a lost answer (SET_ATTITUDE_TARGET,
-# uplink) is re-sent by the offboard LockstepTicker after FAULT_ANSWER_RESEND_S while the vehicle's clock stands
-# still (default 0.15 s; a duplicate is harmless). Both come well before the vehicle gives up on the client after
-# FAULT_TIMEOUT_S and drops to real time (wall-clock timed, so not deterministic): at 30 % loss both ways that takes
-# ~6 consecutive losses of one exchange. Before the answer re-send existed, the vehicle timeout was the only recovery
-# (a 1 % loss quick flight took 96 s instead of 14 s with the 1 s default); with a 0.1 s timeout behind the 0.15 s
-# re-send, every lost answer dropped the vehicle to real time (a paper-mission flight at 10 % loss ran > 4 min).
-FAULT_RESEND_S = 0.005
-FAULT_ANSWER_RESEND_S = 0.005
-FAULT_TIMEOUT_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -178,138 +170,6 @@ def random_fault(rng: random.Random, index: int) -> Fault:
             f"hov x{hover_scale:.3f} J {inertia:.2f} eps {eps:+.3f}" + "".join(f" {t}" for t in tags))
     relay = {"loss_up": loss, "loss_down": loss, "seed": index} if loss > 0 else None
     return Fault(name, vehicle, relay)
-
-
-def build_mission(quick: bool):
-    from offboard.missions import SetpointMission, paper_mission
-
-    if quick:
-        return SetpointMission([(0.0, 2.0, 1.0), (10.0, 4.0, 1.0)], 20.0, (-2.0, 1.0))
-    return paper_mission()
-
-
-def fly_faulted(controller: str, fault: Fault, *, quick: bool = False, out_dir: str | Path = "out/faults",
-                autopilot: str = "px4", params: str = "sim", max_duration_s: float = 300.0,
-                mission=None, base=None) -> dict:
-    """One lockstep flight of ``controller`` under ``fault``; returns the ``tools.demo`` summary plus fault info.
-
-    ``mission``: a ``offboard.missions`` mission; default the paper mission, or the short one with ``quick``.
-    ``base``: the ``OffboardConfig`` to start from (default the defaults).
-    """
-    from offboard.fly import run as fly_run
-    from sim_bridge.udp_relay import LossyRelay
-    from tools.demo import (
-        _free_port,
-        _wait_listening,
-        fly_config,
-        merge,
-        summarize,
-        to_toml,
-        vehicle_process,
-        vehicle_settings,
-    )
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    off_port, local_port = _free_port(2), _free_port(2)
-    endpoint = f"tcp/127.0.0.1:{_free_port(1)}"
-    cfg = fly_config(controller, params=params, udp_port=off_port, zenoh_endpoint=endpoint, lockstep=True,
-                     autopilot=autopilot, base=base)
-    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in fault.name)[:60]
-    log_path = out / f"{controller}-{safe}.mcap"
-    with contextlib.ExitStack() as stack:
-        relay = None
-        vehicle_port = off_port
-        overrides = dict(fault.vehicle)
-        if fault.relay is not None:
-            relay = stack.enter_context(LossyRelay(0, ("127.0.0.1", off_port), **fault.relay))
-            vehicle_port = relay.listen_port
-            if fault.relay.get("loss_up", 0.0) > 0 or fault.relay.get("loss_down", 0.0) > 0:
-                overrides = merge(overrides, {"lockstep": {"resend_s": FAULT_RESEND_S,
-                                                              "timeout_s": FAULT_TIMEOUT_S}})
-                cfg = replace(cfg, lockstep_resend_s=FAULT_ANSWER_RESEND_S)
-        tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pvtol-faults-")))
-        settings = merge(vehicle_settings(autopilot, udp_port=vehicle_port, local_port=local_port,
-                                          zenoh_listen=endpoint, lockstep=True, body=cfg.body), overrides)
-        proc = stack.enter_context(vehicle_process(to_toml(settings), tmp))
-        _wait_listening(proc, tmp / "vehicle.log")
-        _wait_first_datagram(proc, off_port)
-        t0 = time.perf_counter()
-        result = fly_run(cfg, mission=mission if mission is not None else build_mission(quick),
-                         log_path=log_path, max_duration_s=max_duration_s)
-        wall = time.perf_counter() - t0
-        vehicle_log = (tmp / "vehicle.log").read_text(errors="replace")
-        relay_counts = relay.counters.as_dict() if relay is not None else None
-    summary = summarize(result, controller=controller, params=params, rate_hz=cfg.rate_hz, autopilot=autopilot,
-                        lockstep=True, wall_s=wall)
-    summary["fault"] = fault.name
-    summary["relay"] = relay_counts
-    summary.update(log_facts(log_path))
-    summary["events"] = [_event_text(f) for f in result.failsafes]
-    (out / f"{controller}-{safe}.json").write_text(json.dumps(summary, indent=1, default=str), encoding="utf-8")
-    if result.outcome != "completed":
-        summary["vehicle_log_tail"] = vehicle_log.splitlines()[-20:]
-    return summary
-
-
-def _event_text(event) -> str:
-    if isinstance(event, dict):
-        return ", ".join(f"{k}={v}" for k, v in event.items() if k not in ("t_ns",))[:200]
-    return str(event)[:200]
-
-
-def _wait_first_datagram(proc, port: int, timeout_s: float = 30.0) -> None:
-    """Block until the vehicle's first datagram reaches the offboard port (directly or through the relay).
-
-    The loop gives up on a vehicle that sends no lockstep sync within 2 s of its start; on a loaded machine
-    (two flights at a time) the vehicle's imports alone can take longer, which showed up as ``vehicle_lost`` at
-    t = 0. In lockstep the vehicle re-sends its first sync until answered, so the datagrams this probe eats are
-    sent again once the loop has the port.
-    """
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", port))
-        probe.settimeout(0.2)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if proc.poll() is not None:
-                raise RuntimeError(f"simulated vehicle exited at start (code {proc.returncode})")
-            try:
-                probe.recvfrom(65535)
-                return
-            except TimeoutError:
-                continue
-    raise RuntimeError(f"simulated vehicle sent nothing within {timeout_s} s")
-
-
-FLIGHT_STATES = ("takeoff", "mission")
-ENDING_STATES = ("land", "failsafe_land", "disarm", "aborted", "done", "pilot_override")
-
-
-def log_facts(log_path: str | Path, window_s: float = 3.0) -> dict:
-    """From the flight log: the state transitions, why the flight left its flight phases, and the steady altitude
-    offset (mean ``z - z_d`` over the last ``window_s`` of TAKEOFF/MISSION ticks) [m]."""
-    from offboard.flight_log import read_flight_log
-
-    try:
-        log = read_flight_log(log_path)
-    except (ValueError, OSError) as exc:
-        return {"transitions": [], "end_reason": f"log unreadable: {exc}", "steady_z_error_m": None}
-    transitions = [f"t={e.get('t', 0):.2f} {e['from']}->{e['to']}: {e.get('reason', '')}"
-                   for e in log.events if e.get("type") == "state"]
-    end_reason = next((e.get("reason") for e in log.events if e.get("type") == "state"
-                       and e.get("from") in FLIGHT_STATES and e.get("to") not in FLIGHT_STATES), None)
-    if end_reason is None:  # ended before TAKEOFF: the first step towards the end
-        end_reason = next((e.get("reason") for e in log.events if e.get("type") == "vehicle_lost"
-                           or (e.get("type") == "state" and e.get("to") in ENDING_STATES)), None)
-    ticks = [tk for tk in log.ticks if tk.get("state") in FLIGHT_STATES and tk.get("estimate") and tk.get("reference")]
-    steady = None
-    if ticks:
-        t_end = ticks[-1]["t"]
-        errs = [tk["estimate"]["z"] - tk["reference"]["z_d"] for tk in ticks if tk["t"] >= t_end - window_s]
-        steady = float(np.mean(errs))
-    return {"transitions": transitions, "end_reason": end_reason, "steady_z_error_m": steady}
 
 
 def _job(args: tuple) -> dict:
