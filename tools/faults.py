@@ -18,20 +18,16 @@ Model errors are set up so that each one is exactly one error:
 - ``weak-motor-front-80%``: the front motor pair delivers 80 % of its command (``airframe.motor_efficiency``); the
   autopilot's rate integrator absorbs the torque, the lost lift (~11 % at hover) is the altitude loop's.
 
-Flights run in worker processes, at most two at a time (two cores; each flight is a vehicle process and a loop).
+The flight itself is ``tools.fault_flight.fly_faulted`` (over UDP + Zenoh, or the same flight in memory); a
+campaign of them runs on Dask (``tools.campaign``, ``pvtol faults``).
 """
 
 from __future__ import annotations
 
 import math
 import random
-import sys
-import time
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
-from multiprocessing import get_context
-from pathlib import Path
 
 from tools.fault_flight import (  # noqa: F401 - the flight itself lives there; these names stay importable here
     FAULT_ANSWER_RESEND_S,
@@ -172,37 +168,6 @@ def random_fault(rng: random.Random, index: int) -> Fault:
     return Fault(name, vehicle, relay)
 
 
-def _job(args: tuple) -> dict:
-    controller, fault, quick, out_dir, base = args
-    try:
-        return fly_faulted(controller, fault, quick=quick, out_dir=out_dir, base=base)
-    except Exception as exc:  # noqa: BLE001 - a broken flight is a campaign result, not a campaign crash
-        return {"controller": controller, "fault": fault.name, "outcome": "error", "error": repr(exc),
-                "failsafes": [], "metrics": None, "wall_s": 0.0}
-
-
-def run_campaign(laws: Sequence[str], faults: Sequence[Fault], *, quick: bool = False,
-                 out_dir: str | Path = "out/faults", workers: int = 2,
-                 progress: Callable[[int, int, dict], None] | None = None, base=None) -> list[dict]:
-    """Fly every law x fault, ``workers`` at a time; results in matrix order (law-major). ``base``: the
-    ``OffboardConfig`` every flight starts from (default the defaults)."""
-    jobs = [(law, fault, quick, str(out_dir), base) for law in laws for fault in faults]
-    results: list[dict | None] = [None] * len(jobs)
-    if workers <= 1:
-        for i, job in enumerate(jobs):
-            results[i] = _job(job)
-            if progress:
-                progress(i + 1, len(jobs), results[i])
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(_job, job): i for i, job in enumerate(jobs)}
-            for done, fut in enumerate(as_completed(futures), 1):
-                results[futures[fut]] = fut.result()
-                if progress:
-                    progress(done, len(jobs), results[futures[fut]])
-    return [r for r in results if r is not None]
-
-
 # ---------------------------------------------------------------------------------------------------- reporting
 def outcome_text(r: dict) -> str:
     out = r.get("outcome", "?")
@@ -264,21 +229,6 @@ def success_rates(results: Iterable[dict]) -> dict[str, dict]:
         lo, hi = wilson(k, n)
         out[law] = {"successes": k, "n": n, "rate": k / n if n else None, "ci95": [lo, hi]}
     return out
-
-
-def progress_printer(stream=sys.stderr) -> Callable[[int, int, dict], None]:
-    t0 = time.monotonic()
-
-    def show(done: int, total: int, r: dict) -> None:
-        width = 30
-        w = row(r)
-        bar = "#" * round(width * done / total)
-        print(f"[{bar:<{width}}] {done}/{total} {time.monotonic() - t0:6.0f}s  {r['controller']:<4} "
-              f"{r['fault']:<22} {outcome_text(r)}  x_iae={_fmt(w['x_iae'], '.3f')} "
-              f"max_z_err={_fmt(w['max_z_err_m'], '.3f')} tilt={_fmt(w['max_tilt_deg'], '.1f')}deg "
-              f"wall={_fmt(w['wall_s'], '.0f')}s", file=stream, flush=True)
-
-    return show
 
 
 def parse_laws(text: str) -> list[str]:

@@ -1,0 +1,157 @@
+"""Campaigns on Dask (``tools.campaign``): the results file and its resume (after a kill midway), a two-worker
+LocalCluster run, per-worker ports for socket flights, ``--replay-draw``."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from offboard.missions import SetpointMission
+from tools.campaign import Campaign, run_campaign
+from tools.campaign_ports import PortBlock
+from tools.campaign_results import ResultsFile
+from tools.cli import main as cli_main
+
+REPO = Path(__file__).resolve().parents[2]
+SHORT = SetpointMission([(0.0, -1.0, 1.0)], 2.0, (-2.0, 1.0))
+"""Take-off, 2 s of mission, landing: ~16 s of sim time, ~2 s of CPU in memory."""
+
+
+def _mc(n: int, laws=("ns", "hsc"), **kw) -> Campaign:
+    return Campaign(tuple(laws), kind="monte_carlo", n=n, seed=5, mission=SHORT, **kw)
+
+
+def _facts(rows) -> list[tuple]:
+    return [(r["id"], r["outcome"], r["metrics"], r["failsafes"], r["end_reason"]) for r in rows]
+
+
+# ------------------------------------------------------------------------------------------------ results file
+def test_results_file_keeps_rows_skips_a_cut_line_and_refuses_another_campaign(tmp_path):
+    path = tmp_path / "r.jsonl"
+    spec = {"laws": ["ns"], "n": 3}
+    with ResultsFile(path, spec) as f:
+        f.append({"id": "0:ns", "outcome": "completed"})
+        f.append({"id": "1:ns", "outcome": "error"})  # the harness failed: flown again on resume
+    with open(path, "a", encoding="utf-8") as raw:
+        raw.write('{"id": "2:ns", "outc')  # a kill in the middle of a row
+    with ResultsFile(path, spec) as f:
+        assert set(f.rows) == {"0:ns"} and f.ignored_lines == 1
+        f.append({"id": "2:ns", "outcome": "crash"})
+    with ResultsFile(path, spec) as f:
+        assert set(f.rows) == {"0:ns", "2:ns"}  # the row after the cut line starts on a line of its own
+    with pytest.raises(ValueError, match="another campaign"):
+        ResultsFile(path, {"laws": ["ns"], "n": 4})
+
+
+def test_campaign_key_follows_the_arguments_that_decide_the_flights(tmp_path):
+    a, b = _mc(3), _mc(3)
+    assert a.default_results(tmp_path) == b.default_results(tmp_path)
+    assert _mc(4).default_results(tmp_path) != a.default_results(tmp_path)
+    assert _mc(3, paper_exact=True).default_results(tmp_path) != a.default_results(tmp_path)
+    assert [t["id"] for t in a.tasks()] == ["0:ns", "0:hsc", "1:ns", "1:hsc", "2:ns", "2:hsc"]  # draw-major: paired
+
+
+def test_port_blocks_are_disjoint_and_skip_taken_ports():
+    import socket
+
+    a, b = PortBlock(0), PortBlock(1)
+    pa, pb = a.next(), b.next()
+    ports_a = {pa.offboard_udp, pa.vehicle_udp, pa.relay_udp, pa.zenoh_tcp}
+    assert all(p in a for p in ports_a) and not any(p in b for p in ports_a)
+    assert all(p in b for p in (pb.offboard_udp, pb.vehicle_udp, pb.relay_udp, pb.zenoh_tcp))
+    c = PortBlock(2)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", c.first))
+        assert c.next().offboard_udp != c.first
+
+
+# ------------------------------------------------------------------------------------------------ resume
+_KILLABLE = textwrap.dedent("""
+    import sys
+    from offboard.missions import SetpointMission
+    from tools.campaign import Campaign, run_campaign
+    c = Campaign(("ns", "hsc"), kind="monte_carlo", n=4, seed=5,
+                 mission=SetpointMission([(0.0, -1.0, 1.0)], 2.0, (-2.0, 1.0)))
+    run_campaign(c, out_dir=sys.argv[1], results_path=sys.argv[2], inline=True, progress=False)
+""")
+
+
+def test_a_campaign_killed_midway_resumes_without_redoing_or_losing_a_flight(tmp_path):
+    results = tmp_path / "results.jsonl"
+    proc = subprocess.Popen([sys.executable, "-c", _KILLABLE, str(tmp_path), str(results)], cwd=REPO,
+                            env={**os.environ, "PYTHONPATH": str(REPO)})
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            if results.exists() and len(results.read_text().splitlines()) >= 1 + 3:  # the header and 3 rows
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the campaign ended before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    before = [json.loads(line) for line in results.read_text().splitlines()[1:] if line.endswith("}")]
+    assert 3 <= len(before) < 8
+    campaign = _mc(4)
+    run = run_campaign(campaign, out_dir=tmp_path, results_path=results, inline=True, progress=False)
+    assert run.resumed == len(before) and run.flown == 8 - len(before)  # nothing flown twice
+    assert [r["id"] for r in run.rows] == [t["id"] for t in campaign.tasks()]  # nothing lost, in task order
+    ids = [json.loads(line)["id"] for line in results.read_text().splitlines()[1:]]
+    assert sorted(ids) == sorted(t["id"] for t in campaign.tasks())  # each flight's row exactly once
+    again = run_campaign(campaign, out_dir=tmp_path, results_path=results, inline=True, progress=False)
+    assert again.flown == 0 and _facts(again.rows) == _facts(run.rows)
+
+
+# ------------------------------------------------------------------------------------------------ Dask
+@pytest.mark.slow
+def test_two_worker_local_cluster_flies_what_one_process_flies(tmp_path):
+    campaign = _mc(3)
+    dask_run = run_campaign(campaign, out_dir=tmp_path / "dask", workers=2, progress=False)
+    assert dask_run.workers == 2 and dask_run.flown == 6
+    assert {r["worker"] for r in dask_run.rows} == {"0", "1"}  # both workers flew
+    here = run_campaign(campaign, out_dir=tmp_path / "here", inline=True, progress=False)
+    assert _facts(dask_run.rows) == _facts(here.rows)  # seeded draws: the same flights wherever they fly
+    assert all(Path(r["log"]).exists() for r in dask_run.rows)
+
+
+@pytest.mark.slow
+def test_socket_flights_on_two_workers_use_their_own_ports_and_fly_as_in_memory(tmp_path):
+    """Two UDP + Zenoh flights at a time, one per worker: each worker's ports come from its own block, and each
+    flight is still the in-memory flight bit for bit (no crosstalk between the two on loopback)."""
+    udp = run_campaign(_mc(2, transport="udp"), out_dir=tmp_path / "udp", workers=2, progress=False)
+    blocks = {r["worker"]: PortBlock(int(r["worker"])) for r in udp.rows}
+    assert len(blocks) == 2
+    for r in udp.rows:
+        ports = r["ports"]
+        assert all(p in blocks[r["worker"]] for p in ports.values())
+        other = blocks[next(w for w in blocks if w != r["worker"])]
+        assert not any(p in other for p in ports.values())
+    mem = run_campaign(_mc(2), out_dir=tmp_path / "mem", inline=True, progress=False)
+    assert _facts(udp.rows) == _facts(mem.rows)
+
+
+# ------------------------------------------------------------------------------------------------ CLI
+def test_cli_replay_draw_reproduces_the_campaigns_row(tmp_path, capsys):
+    args = ["faults", "--controller", "ns", "--faults", "nominal,mocap-latency-20ms", "--quick", "--inline",
+            "--out", str(tmp_path), "--json", "--no-progress"]
+    assert cli_main(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["campaign"]["flown"] == 2 and doc["campaign"]["transport"] == "memory"
+    assert cli_main([*args, "--replay-draw", "1"]) == 0
+    out = capsys.readouterr()
+    replay = json.loads(out.out)
+    assert replay["fault"] == "mocap-latency-20ms" and replay["flights"][0]["campaign_row"] == "same"
+    assert replay["flights"][0]["metrics"] == doc["flights"][1]["metrics"]
+    assert "draw 1 ns: same as" in out.err
+    assert cli_main([*args, "--replay-draw", "7"]) == 2
+    assert "draws 0..1" in capsys.readouterr().err
