@@ -11,17 +11,17 @@ duplication (the copy goes out right after the original) and reordering (the dat
 after the next datagram of the same direction, or after ``REORDER_HOLD_S`` if none comes).
 
 Randomness and determinism. Each decision is drawn from a generator seeded with ``(seed, direction, key)`` where
-``key`` is the datagram's content with the MAVLink 2 sequence byte masked, plus how many times that same content
-was seen before. So the fate of a datagram depends on what it says, not on wall-clock timing or on how many other
-datagrams passed before it. In lockstep every message the physics depends on carries the sim time (ATTITUDE,
-NAMED_VALUE_INT, SET_ATTITUDE_TARGET with ``time_boot_ms``), so the drop pattern of the sync/answer exchange is a
-function of the seed and the flight alone; a re-sent sync (same content, next occurrence) gets a fresh draw, so
-nothing is dropped forever. What does *not* hold: messages whose count depends on wall time (heartbeats sent on a
-wall clock, re-sends themselves) shift the occurrence index of their own identical copies only; signed frames carry
-a wall-clock timestamp and so are never identical; and latency/jitter in lockstep only cost wall time (the vehicle
-waits for the answer), they do not change the physics. Loss in lockstep likewise costs wall time (the vehicle
-re-sends its pending sync every ``lockstep.resend_s``) unless it makes a side silent for longer than
-``lockstep.timeout_s``, after which the vehicle drops to real time and the flight is no longer deterministic.
+``key`` is the datagram's content with each frame's sequence byte, checksum and signature masked (they count and
+stamp a frame; they do not say anything), plus how many times that same content was seen before in the current sync
+window. So the fate of a datagram depends on what it says, not on wall-clock timing or on how many other datagrams
+passed before it. In lockstep every message the physics depends on carries the sim time (ATTITUDE, NAMED_VALUE_INT,
+SET_ATTITUDE_TARGET with ``time_boot_ms``), so the drop pattern of the sync/answer exchange is a function of the
+seed and the flight alone; a re-sent sync (same content, next occurrence) gets a fresh draw, so nothing is dropped
+forever. What does *not* hold: messages whose count depends on wall time (heartbeats sent on a wall clock, re-sends
+themselves) shift the occurrence index of their own identical copies only; and latency/jitter in lockstep only cost
+wall time (the vehicle waits for the answer), they do not change the physics. Loss in lockstep likewise costs wall
+time (the vehicle re-sends its pending sync every ``lockstep.resend_s``) unless it makes a side silent for longer
+than ``lockstep.timeout_s``, after which the vehicle drops to real time and the flight is no longer deterministic.
 """
 
 from __future__ import annotations
@@ -95,11 +95,18 @@ def _frames(data: bytes):
 
 
 def _content_key(data: bytes) -> bytes:
-    # MAVLink 2 (magic 0xFD): byte 4 of every frame is the per-sender sequence number, which differs between
-    # re-sends; MAVLink 1 (0xFE) has it at byte 2.
+    # What a frame says, without what only counts or stamps it: the per-sender sequence number (MAVLink 2, magic
+    # 0xFD: byte 4; MAVLink 1, 0xFE: byte 2), which differs between re-sends, and everything after the payload, the
+    # checksum (it covers the sequence number) and a signature (its timestamp follows the wall clock). With the
+    # checksum kept, a frame's fate depended on how many frames its sender had sent before, wall-clock re-sends
+    # included.
     out = bytearray(data)
-    for start, _, _ in _frames(data):
-        out[start + (4 if data[start] == 0xFD else 2)] = 0
+    for start, _, payload in _frames(data):
+        v2 = data[start] == 0xFD
+        out[start + (4 if v2 else 2)] = 0
+        tail = start + (10 if v2 else 6) + len(payload)
+        end = tail + 2 + (13 if v2 and data[start + 2] & 0x01 else 0)
+        out[tail:end] = bytes(end - tail)
     return bytes(out)
 
 

@@ -97,9 +97,9 @@ def test_relay_mavlink_seq_byte_does_not_change_the_decision():
     r1 = LossyRelay(0, ("127.0.0.1", 9), seed=3)
     r2 = LossyRelay(0, ("127.0.0.1", 9), seed=3)
     try:
-        first = r1._rng("down", frame).random()
-        assert first == r2._rng("down", other).random()
-        assert r1._rng("down", frame).random() != first  # a re-send (next occurrence) gets a fresh draw
+        first = r1.fates._rng("down", frame).random()
+        assert first == r2.fates._rng("down", other).random()
+        assert r1.fates._rng("down", frame).random() != first  # a re-send (next occurrence) gets a fresh draw
     finally:
         r1.close()
         r2.close()
@@ -242,3 +242,34 @@ def test_cli_quick_campaign_one_law_two_faults(tmp_path, capsys):
     assert all(r["outcome"] == "completed" for r in doc["rows"])
     assert "2/2" in out.err
     assert F.markdown_table(doc["flights"]).count("\n| ns |") == 2
+
+
+def test_relay_fate_ignores_what_only_counts_or_stamps_a_frame():
+    """Sequence number, checksum (it covers the sequence number) and signature (its timestamp follows the wall
+    clock) do not change a frame's fate: how many frames the sender sent before, wall-clock re-sends included, must
+    not decide which of the later ones are lost (it made lossy lockstep flights differ run to run)."""
+    from interfaces.mavlink import mavlink as M
+    from sim_bridge.udp_relay import RelayFates
+
+    def frames(signed: bool, first_seq: int, stamp: int) -> list[bytes]:
+        mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
+        mav.seq = first_seq
+        if signed:
+            mav.signing.secret_key = bytes(range(32))
+            mav.signing.sign_outgoing = True
+            mav.signing.timestamp = stamp
+        out = []
+        for t_ms in range(0, 400, 4):
+            buf = mav.named_value_int_encode(t_ms, b"lk_pose_se", t_ms // 8).pack(mav)
+            buf += mav.attitude_encode(t_ms, 0.0, 0.01 * t_ms, 0.0, 0.0, 0.0, 0.0).pack(mav)
+            mav.seq = (mav.seq + 3) % 256
+            out.append(buf)
+        return out
+
+    for signed in (False, True):
+        a, b = frames(signed, 0, 10**9), frames(signed, 77, 2 * 10**9)
+        assert a[5] != b[5]  # other sequence numbers, checksums (and signatures)
+        fa, fb = RelayFates(loss_down=0.3, seed=2), RelayFates(loss_down=0.3, seed=2)
+        fates_a = [fa.decide("down", d)[0] for d in a]
+        assert fates_a == [fb.decide("down", d)[0] for d in b]
+        assert 0 < fates_a.count(0) < len(a)
