@@ -179,3 +179,49 @@ def write_scenario_figures(runs: Runs, out_dir, prefix: str = "") -> list[Path]:
         fig.savefig(path, format="png", metadata={"Software": None})
         paths.append(path)
     return paths
+
+
+# ---------------------------------------------------------------------------------------------------- campaigns
+def figure_campaign(rows, title: str) -> Figure:
+    """One Monte Carlo campaign (``tools.campaign`` rows): each law's success rate with its 95 % Wilson interval,
+    then success against each error's magnitude (``tools.campaign_stats.sweep``, equal-count bins)."""
+    from tools.campaign_stats import ERRORS, success_table, sweep
+
+    fig = Figure(figsize=(13.0, 6.0), dpi=_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    fig.suptitle(title, fontsize=10)
+    axes = fig.subplots(2, 4).ravel()
+    table = success_table(rows)
+    ax = axes[0]
+    for i, (law, s) in enumerate(table.items()):
+        lo, hi = s["ci95"]
+        ax.errorbar([i], [s["rate"]], yerr=[[s["rate"] - lo], [hi - s["rate"]]], fmt="o", capsize=4,
+                    color=_colour(law, i))
+    ax.set_xticks(range(len(table)), [f"{law}\nn={s['n']}" for law, s in table.items()])
+    ax.axhline(0.95, color="k", ls=":", lw=0.8)
+    ax.set_ylabel("success rate (95 % Wilson)")
+    ax.set_title("success by law", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    for ax, (error, (label, unit)) in zip(axes[1:], ERRORS.items(), strict=False):
+        for i, (law, cells) in enumerate(sweep(rows, error).items()):
+            cells = [c for c in cells if c["n"]]
+            x = [0.5 * (c["lo"] + c["hi"]) for c in cells]
+            ax.plot(x, [c["rate"] for c in cells], marker="o", ms=3, color=_colour(law, i), ls=_style(law),
+                    label=law)
+            ax.fill_between(x, [c["ci95"][0] for c in cells], [c["ci95"][1] for c in cells],
+                            color=_colour(law, i), alpha=0.12, lw=0)
+        ax.set_xlabel(f"{label}" + (f" [{unit}]" if unit else ""), fontsize=8)
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(True, alpha=0.3)
+    axes[1].set_ylabel("success rate")
+    axes[1].legend(fontsize=7)
+    axes[-1].axis("off")
+    return fig
+
+
+def write_campaign_figure(rows, path, title: str) -> Path:
+    """``figure_campaign`` as a PNG at ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure_campaign(list(rows), title).savefig(path, format="png", metadata={"Software": None})
+    return path

@@ -6,7 +6,7 @@ import argparse
 import importlib
 import json
 
-TARGETS = ("controllers", "vehicle", "loop", "log", "replay", "fuzz")
+TARGETS = ("controllers", "vehicle", "loop", "log", "replay", "fuzz", "memory")
 
 
 def add_parser(subparsers) -> None:

@@ -60,6 +60,10 @@ def add_parser(subparsers) -> None:
                    help="offboard configuration every flight starts from (as pvtol fly --config), e.g. "
                    "[thrust] estimate_hover = true")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--report", default=None, metavar="FILE.jsonl",
+                   help="fly nothing: print a results file's tables (success with Wilson intervals, McNemar between "
+                   "laws on the same draws, failure modes, success against each error)")
+    p.add_argument("--figure", default=None, metavar="FILE.png", help="with --report: also write its figure")
     p.add_argument("--out", default="out/faults", help="directory for the flight logs and results (default out/faults)")
     p.set_defaults(func=handler)
 
@@ -72,6 +76,8 @@ def handler(args: argparse.Namespace) -> int:
         for f in F.fault_matrix():
             print(f.name)
         return 0
+    if args.report:
+        return _report(args)
     laws = F.parse_laws(args.controller)
     faults = tuple(f.name for f in F.parse_faults(args.faults)) if args.faults else ()
     if args.monte_carlo and args.faults:
@@ -149,3 +155,28 @@ def _replay(campaign, args: argparse.Namespace) -> int:
             print(f"draw {args.replay_draw} {r['law']}: {r['campaign_row']} as in {path}", file=sys.stderr)
     return 1 if any(r["campaign_row"] == "differs" or r["outcome"] == "error" for r in rows) else 0
 
+
+def _report(args: argparse.Namespace) -> int:
+    from tools.campaign_report import complete_draws, markdown, read_rows
+
+    spec, rows = read_rows(args.report)
+    paired = complete_draws(rows)
+    if not paired:
+        raise ValueError(f"{args.report}: no draw flown by every law yet")
+    if args.json:
+        from tools.campaign_stats import failure_modes, paired_table, success_table
+
+        print(json.dumps({"campaign": spec, "draws": len({r["draw"] for r in paired}), "success": success_table(paired),
+                          "paired": paired_table(paired), "failures": failure_modes(paired)}, indent=2, default=str))
+    else:
+        print(f"{len({r['draw'] for r in paired})} draws flown by every law ({', '.join(spec['laws'])}), "
+              f"{'paper-exact' if spec.get('paper_exact') else 'default pvtol fly configuration'}, "
+              f"{'quick' if spec.get('quick') else 'paper'} mission, {spec.get('autopilot')}\n")
+        print(markdown(paired))
+    if args.figure:
+        from tools.plots import write_campaign_figure
+
+        title = (f"Monte Carlo, {'paper-exact laws' if spec.get('paper_exact') else 'default pvtol fly'}: "
+                 f"{len({r['draw'] for r in paired})} paired draws (seed {spec.get('seed')})")
+        write_campaign_figure(paired, args.figure, title)
+    return 0
