@@ -225,7 +225,7 @@ def _fly_on_dask(pending: list[dict], campaign: Campaign, out: str, workers: int
 
             n = workers or os.cpu_count() or 1
             cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                       dashboard_address=None, silence_logs=logging.ERROR))
+                                                       dashboard_address=":0", silence_logs=logging.ERROR))
             client = stack.enter_context(Client(cluster))
         client.register_plugin(PortsPlugin())
         n_workers = len(client.scheduler_info()["workers"])
