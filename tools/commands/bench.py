@@ -6,7 +6,7 @@ import argparse
 import importlib
 import json
 
-TARGETS = ("controllers", "vehicle", "loop", "log", "replay", "fuzz", "memory")
+TARGETS = ("controllers", "vehicle", "loop", "log", "replay", "fuzz", "memory", "campaign")
 
 
 def add_parser(subparsers) -> None:
