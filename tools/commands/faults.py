@@ -6,7 +6,9 @@ Argument parsing and printing only: the work is :mod:`tools.faults`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -91,8 +93,9 @@ def handler(args: argparse.Namespace) -> int:
         campaign.base_config()  # a bad file: one clear line now, not one error row per flight
     if args.replay_draw is not None:
         return _replay(campaign, args)
-    run = run_campaign(campaign, out_dir=Path(args.out), results_path=args.results, workers=args.workers,
-                       scheduler=args.scheduler, inline=args.inline, progress=not args.no_progress)
+    with _interrupted_by_signals():
+        run = run_campaign(campaign, out_dir=Path(args.out), results_path=args.results, workers=args.workers,
+                           scheduler=args.scheduler, inline=args.inline, progress=not args.no_progress)
     results = run.rows
     doc: dict = {"mission": "quick" if args.quick else "paper", "seed": args.seed, "laws": laws,
                  "rows": [F.row(r) for r in results], "flights": results,
@@ -180,3 +183,20 @@ def _report(args: argparse.Namespace) -> int:
                  f"{len({r['draw'] for r in paired})} paired draws (seed {spec.get('seed')})")
         write_campaign_figure(paired, args.figure, title)
     return 0
+
+
+@contextlib.contextmanager
+def _interrupted_by_signals():
+    """SIGINT and SIGTERM end a campaign as Ctrl-C does (KeyboardInterrupt: the cluster is shut down, every row
+    written so far stays in the results file, the CLI exits 130), even where the shell started it with SIGINT
+    ignored (a background job)."""
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
