@@ -155,3 +155,29 @@ def test_cli_replay_draw_reproduces_the_campaigns_row(tmp_path, capsys):
     assert "draw 1 ns: same as" in out.err
     assert cli_main([*args, "--replay-draw", "7"]) == 2
     assert "draws 0..1" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_sigterm_ends_a_cluster_campaign_cleanly(tmp_path):
+    """SIGTERM (or SIGINT, even inherited as ignored by a background job) ends ``pvtol faults`` as Ctrl-C: the
+    LocalCluster is shut down, the rows written stay, exit 130."""
+    results = tmp_path / "r.jsonl"
+    proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "faults", "--controller", "ns", "--monte-carlo", "6",
+                             "--quick", "--workers", "1", "--no-progress", "--out", str(tmp_path), "--results",
+                             str(results)], cwd=REPO, env={**os.environ, "PYTHONPATH": str(REPO)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            if results.exists() and len(results.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(60) == 130, proc.stderr.read().decode()[-2000:]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    rows = [json.loads(line) for line in results.read_text().splitlines()[1:]]
+    assert rows and all(r["outcome"] != "error" for r in rows)

@@ -3,8 +3,9 @@
 Each configuration flies the same small Monte Carlo campaign (``--draws`` draws x ``--controller`` laws, the quick
 mission, in memory; a fresh results file each time, so every flight is flown): ``LocalCluster`` with 1 worker, with
 2 workers, and a running cluster of its own: one ``dask scheduler`` process and two ``dask worker`` processes
-("nodes" a and b) with ``--nworkers`` worker processes each, all on this machine. Flights per second counts from
-the first task's submission (cluster start-up excluded) to the last row.
+("nodes" a and b) with ``--nworkers`` worker processes each, all on this machine. Two rates: over the whole run
+(``run_campaign``'s wall time: LocalCluster start-up and shutdown included) and in steady state (from the first row
+to the last: (flights - 1) / that span).
 
 The machine is shared: the 1-minute load average is printed with the numbers.
 """
@@ -80,16 +81,17 @@ def _measure(label: str, args, **where) -> dict:
 
     campaign = Campaign(tuple(F.parse_laws(args.controller)), kind="monte_carlo", n=args.draws, seed=args.seed,
                         quick=True)
-    first: list[float] = []
+    times: list[float] = []
     with tempfile.TemporaryDirectory(prefix="pvtol-scaling-") as out:
         t0 = time.perf_counter()
-        run = run_campaign(campaign, out_dir=out, progress=False, on_row=lambda r: first.append(time.perf_counter()),
+        run = run_campaign(campaign, out_dir=out, progress=False, on_row=lambda r: times.append(time.perf_counter()),
                            **where)
     flights = run.flown
     span = run.wall_s
     ok = sum(r.get("outcome") == "completed" for r in run.rows)
     return {"config": label, "workers": run.workers, "flights": flights, "completed": ok, "wall_s": span,
-            "flights_per_s": flights / span if span > 0 else None, "first_row_s": (first[0] - t0) if first else None,
+            "flights_per_s": flights / span if span > 0 else None, "first_row_s": (times[0] - t0) if times else None,
+            "steady_flights_per_s": (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 else None,
             "flight_wall_s_median": sorted(r.get("wall_s", 0.0) for r in run.rows)[len(run.rows) // 2]}
 
 
@@ -106,9 +108,11 @@ def run(args) -> dict:
 def format_table(r: dict) -> str:
     lines = [f"campaign scaling on {r['cpus']} CPUs, load average {r['load_average'][0]:.1f} -> "
              f"{r['load_average'][1]:.1f}", "",
-             "| configuration | workers | flights | completed | wall [s] | flights/s | median flight wall [s] |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
+             "| configuration | workers | flights | completed | wall [s] | flights/s | steady flights/s | "
+             "median flight wall [s] |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for row in r["rows"]:
         lines.append(f"| {row['config']} | {row['workers']} | {row['flights']} | {row['completed']} | "
-                     f"{row['wall_s']:.1f} | {row['flights_per_s']:.3f} | {row['flight_wall_s_median']:.1f} |")
+                     f"{row['wall_s']:.1f} | {row['flights_per_s']:.3f} | {row['steady_flights_per_s'] or 0:.3f} | "
+                     f"{row['flight_wall_s_median']:.1f} |")
     return "\n".join(lines)
