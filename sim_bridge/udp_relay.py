@@ -11,17 +11,17 @@ duplication (the copy goes out right after the original) and reordering (the dat
 after the next datagram of the same direction, or after ``REORDER_HOLD_S`` if none comes).
 
 Randomness and determinism. Each decision is drawn from a generator seeded with ``(seed, direction, key)`` where
-``key`` is the datagram's content with the MAVLink 2 sequence byte masked, plus how many times that same content
-was seen before. So the fate of a datagram depends on what it says, not on wall-clock timing or on how many other
-datagrams passed before it. In lockstep every message the physics depends on carries the sim time (ATTITUDE,
-NAMED_VALUE_INT, SET_ATTITUDE_TARGET with ``time_boot_ms``), so the drop pattern of the sync/answer exchange is a
-function of the seed and the flight alone; a re-sent sync (same content, next occurrence) gets a fresh draw, so
-nothing is dropped forever. What does *not* hold: messages whose count depends on wall time (heartbeats sent on a
-wall clock, re-sends themselves) shift the occurrence index of their own identical copies only; signed frames carry
-a wall-clock timestamp and so are never identical; and latency/jitter in lockstep only cost wall time (the vehicle
-waits for the answer), they do not change the physics. Loss in lockstep likewise costs wall time (the vehicle
-re-sends its pending sync every ``lockstep.resend_s``) unless it makes a side silent for longer than
-``lockstep.timeout_s``, after which the vehicle drops to real time and the flight is no longer deterministic.
+``key`` is the datagram's content with each frame's sequence byte, checksum and signature masked (they count and
+stamp a frame; they do not say anything), plus how many times that same content was seen before in the current sync
+window. So the fate of a datagram depends on what it says, not on wall-clock timing or on how many other datagrams
+passed before it. In lockstep every message the physics depends on carries the sim time (ATTITUDE, NAMED_VALUE_INT,
+SET_ATTITUDE_TARGET with ``time_boot_ms``), so the drop pattern of the sync/answer exchange is a function of the
+seed and the flight alone; a re-sent sync (same content, next occurrence) gets a fresh draw, so nothing is dropped
+forever. What does *not* hold: messages whose count depends on wall time (heartbeats sent on a wall clock, re-sends
+themselves) shift the occurrence index of their own identical copies only; and latency/jitter in lockstep only cost
+wall time (the vehicle waits for the answer), they do not change the physics. Loss in lockstep likewise costs wall
+time (the vehicle re-sends its pending sync every ``lockstep.resend_s``) unless it makes a side silent for longer
+than ``lockstep.timeout_s``, after which the vehicle drops to real time and the flight is no longer deterministic.
 """
 
 from __future__ import annotations
@@ -95,11 +95,18 @@ def _frames(data: bytes):
 
 
 def _content_key(data: bytes) -> bytes:
-    # MAVLink 2 (magic 0xFD): byte 4 of every frame is the per-sender sequence number, which differs between
-    # re-sends; MAVLink 1 (0xFE) has it at byte 2.
+    # What a frame says, without what only counts or stamps it: the per-sender sequence number (MAVLink 2, magic
+    # 0xFD: byte 4; MAVLink 1, 0xFE: byte 2), which differs between re-sends, and everything after the payload, the
+    # checksum (it covers the sequence number) and a signature (its timestamp follows the wall clock). With the
+    # checksum kept, a frame's fate depended on how many frames its sender had sent before, wall-clock re-sends
+    # included.
     out = bytearray(data)
-    for start, _, _ in _frames(data):
-        out[start + (4 if data[start] == 0xFD else 2)] = 0
+    for start, _, payload in _frames(data):
+        v2 = data[start] == 0xFD
+        out[start + (4 if v2 else 2)] = 0
+        tail = start + (10 if v2 else 6) + len(payload)
+        end = tail + 2 + (13 if v2 and data[start + 2] & 0x01 else 0)
+        out[tail:end] = bytes(end - tail)
     return bytes(out)
 
 
@@ -109,6 +116,63 @@ def sync_time_ms(data: bytes) -> int | None:
         if msg_id == 30:  # ATTITUDE: time_boot_ms (uint32) first; MAVLink 2 may have truncated trailing zeros
             return int.from_bytes(payload[:4].ljust(4, b"\x00"), "little")
     return None
+
+
+class RelayFates:
+    """The fate of each datagram, drawn as the module docstring says (seeded by content and occurrence): what
+    :class:`LossyRelay` does between sockets and ``sim_bridge.memory_relay.MemoryRelay`` in memory, with the same
+    arguments and counters."""
+
+    def __init__(self, *, loss_up: float = 0.0, loss_down: float = 0.0, duplicate_p: float = 0.0,
+                 reorder_p: float = 0.0, seed: int = 0) -> None:
+        self.loss = {"up": _check_p("loss_up", loss_up), "down": _check_p("loss_down", loss_down)}
+        self.duplicate_p = _check_p("duplicate_p", duplicate_p)
+        self.reorder_p = _check_p("reorder_p", reorder_p)
+        self.seed = int(seed)
+        self.counters = RelayCounters()
+        self._seen: dict[str, Counter] = {d: Counter() for d in DIRECTIONS}
+        self._sync_ms = -1
+        """time_boot_ms of the newest lockstep sync seen downlink (-1: none yet, or not a lockstep vehicle)."""
+        self._blocked: dict[str, frozenset[int]] = {d: frozenset() for d in DIRECTIONS}
+
+    def block(self, direction: str, msg_ids) -> None:
+        """From now on drop every frame of these message ids in ``direction`` (counted in ``blocked``); an empty set
+        lifts the block. A link that loses one stream only (e.g. a router filtering HEARTBEAT) is a real failure
+        that random loss does not produce."""
+        if direction not in DIRECTIONS:
+            raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
+        self._blocked[direction] = frozenset(int(m) for m in msg_ids)
+
+    def _rng(self, direction: str, data: bytes) -> random.Random:
+        if direction == "down" and (t_ms := sync_time_ms(data)) is not None and t_ms != self._sync_ms:
+            # a new sync point: occurrences are counted per sync window (see the module docstring)
+            self._sync_ms = t_ms
+            for seen in self._seen.values():
+                seen.clear()
+        key = _content_key(data)
+        digest = hashlib.blake2b(key, digest_size=16).hexdigest()
+        n = self._seen[direction][digest]
+        self._seen[direction][digest] = n + 1
+        return random.Random(f"{self.seed}:{direction}:{self._sync_ms}:{digest}:{n}")
+
+    def decide(self, direction: str, data: bytes) -> tuple[int, bool, float]:
+        """A datagram arrived: (copies to forward, 0 if dropped or blocked; whether it may be held back for
+        reordering; its jitter draw in [0, 1)), counted in ``received``/``blocked``/``dropped``/``duplicated``."""
+        c = self.counters
+        c.received[direction] += 1
+        if self._blocked[direction] and frame_msg_id(data) in self._blocked[direction]:
+            c.blocked[direction] += 1
+            return 0, False, 0.0
+        rng = self._rng(direction, data)
+        # Always draw all four numbers so each decision is independent of the others' configuration.
+        r_loss, r_dup, r_reo, r_jit = rng.random(), rng.random(), rng.random(), rng.random()
+        if r_loss < self.loss[direction]:
+            c.dropped[direction] += 1
+            return 0, False, 0.0
+        copies = 2 if r_dup < self.duplicate_p else 1
+        if copies == 2:
+            c.duplicated[direction] += 1
+        return copies, r_reo < self.reorder_p, r_jit
 
 
 class LossyRelay:
@@ -123,15 +187,13 @@ class LossyRelay:
     def __init__(self, listen_port: int, forward_to: tuple[str, int], *, loss_up: float = 0.0,
                  loss_down: float = 0.0, latency_s: float = 0.0, jitter_s: float = 0.0, duplicate_p: float = 0.0,
                  reorder_p: float = 0.0, seed: int = 0, host: str = "127.0.0.1") -> None:
-        self.loss = {"up": _check_p("loss_up", loss_up), "down": _check_p("loss_down", loss_down)}
-        self.duplicate_p = _check_p("duplicate_p", duplicate_p)
-        self.reorder_p = _check_p("reorder_p", reorder_p)
+        self.fates = RelayFates(loss_up=loss_up, loss_down=loss_down, duplicate_p=duplicate_p, reorder_p=reorder_p,
+                                seed=seed)
         if not (latency_s >= 0 and jitter_s >= 0):
             raise ValueError(f"latency_s and jitter_s must be >= 0, got {latency_s!r}, {jitter_s!r}")
         self.latency_s, self.jitter_s = float(latency_s), float(jitter_s)
-        self.seed = int(seed)
         self.forward_to = forward_to
-        self.counters = RelayCounters()
+        self.counters = self.fates.counters
         # Socket facing the vehicle (it sends to listen_port) and socket facing the offboard side.
         self._vsock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._vsock.bind((host, listen_port))
@@ -140,15 +202,11 @@ class LossyRelay:
         for s in (self._vsock, self._osock):  # bursts (a lockstep sync is several datagrams) must not overflow
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self._vehicle_addr: tuple[str, int] | None = None
-        self._seen: dict[str, Counter] = {d: Counter() for d in DIRECTIONS}
-        self._sync_ms = -1
-        """time_boot_ms of the newest lockstep sync seen downlink (-1: none yet, or not a lockstep vehicle)."""
         self._queue: list = []  # heap of (release_time, order, direction, data)
         self._order = itertools.count()
         self._held: dict[str, tuple[float, bytes] | None] = {d: None for d in DIRECTIONS}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._blocked: dict[str, frozenset[int]] = {d: frozenset() for d in DIRECTIONS}
 
     @property
     def listen_port(self) -> int:
@@ -175,43 +233,17 @@ class LossyRelay:
         self._osock.close()
 
     def block(self, direction: str, msg_ids) -> None:
-        """From now on drop every frame of these message ids in ``direction`` (counted in ``blocked``); an empty set
-        lifts the block. A link that loses one stream only (e.g. a router filtering HEARTBEAT) is a real failure
-        that random loss does not produce."""
-        if direction not in DIRECTIONS:
-            raise ValueError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
-        self._blocked[direction] = frozenset(int(m) for m in msg_ids)
+        """See :meth:`RelayFates.block`."""
+        self.fates.block(direction, msg_ids)
 
     # ------------------------------------------------------------------------------------------------ decisions
-    def _rng(self, direction: str, data: bytes) -> random.Random:
-        if direction == "down" and (t_ms := sync_time_ms(data)) is not None and t_ms != self._sync_ms:
-            # a new sync point: occurrences are counted per sync window (see the module docstring)
-            self._sync_ms = t_ms
-            for seen in self._seen.values():
-                seen.clear()
-        key = _content_key(data)
-        digest = hashlib.blake2b(key, digest_size=16).hexdigest()
-        n = self._seen[direction][digest]
-        self._seen[direction][digest] = n + 1
-        return random.Random(f"{self.seed}:{direction}:{self._sync_ms}:{digest}:{n}")
-
     def _accept(self, direction: str, data: bytes, now: float) -> None:
         c = self.counters
-        c.received[direction] += 1
-        if self._blocked[direction] and frame_msg_id(data) in self._blocked[direction]:
-            c.blocked[direction] += 1
-            return
-        rng = self._rng(direction, data)
-        # Always draw all four numbers so each decision is independent of the others' configuration.
-        r_loss, r_dup, r_reo, r_jit = rng.random(), rng.random(), rng.random(), rng.random()
-        if r_loss < self.loss[direction]:
-            c.dropped[direction] += 1
+        copies, hold, r_jit = self.fates.decide(direction, data)
+        if copies == 0:
             return
         release = now + self.latency_s + r_jit * self.jitter_s
-        copies = 2 if r_dup < self.duplicate_p else 1
-        if copies == 2:
-            c.duplicated[direction] += 1
-        if r_reo < self.reorder_p and self._held[direction] is None:
+        if hold and self._held[direction] is None:
             c.reordered[direction] += 1
             self._held[direction] = (release + REORDER_HOLD_S, data)
             if copies == 2:
