@@ -3,14 +3,15 @@
 Split out of ``sim_bridge.vehicle_main``. What each real autopilot does:
 
 - PARAM_REQUEST_LIST: every parameter as PARAM_VALUE with its index and the count (both).
-- PARAM_REQUEST_READ of an unknown parameter: PX4 (``src/modules/mavlink/mavlink_parameters.cpp``
-  ``MavlinkParametersManager::handle_message``) answers an unknown *index* with the STATUSTEXT (INFO)
-  "[pm] unknown param ID: <index>" and an unknown *name* with nothing; ArduPilot (``libraries/GCS_MAVLink/
-  GCS_Param.cpp`` ``handle_param_request_read``) with nothing.
-- PARAM_SET of an unknown name: PX4 says "[pm] unknown param: <name>" (INFO) and sends no PARAM_VALUE; ArduPilot
-  (``GCS_Param.cpp`` ``handle_param_set``) ignores it. PX4 also refuses a PARAM_SET whose ``param_type`` is not the
-  parameter's (INT32 vs REAL32): "[pm] param types mismatch param: <name>", no PARAM_VALUE. ArduPilot takes the
-  value as its own type whatever the field says.
+- PARAM_REQUEST_READ of an unknown parameter: nothing from either (PX4 ``src/modules/mavlink/
+  mavlink_parameters.cpp`` ``MavlinkParametersManager::handle_message``; ArduPilot ``libraries/GCS_MAVLink/
+  GCS_Param.cpp`` ``handle_param_request_read``).
+- PARAM_SET of an unknown name: no PARAM_VALUE and no STATUSTEXT from either. PX4 prints "unknown param: <name>" on
+  its own console only (``PX4_ERR``) and sends a PARAM_ERROR (a development-dialect message this vehicle does not
+  emulate); the real PX4 SIH SITL sent no STATUSTEXT (``tests/vehicle/data/transcript-px4.json``, step "param set
+  PVTOL_NO_SUCH"). ArduPilot (``GCS_Param.cpp`` ``handle_param_set``) ignores it. PX4 also refuses a PARAM_SET
+  whose ``param_type`` is not the parameter's (INT32 vs REAL32), again on its console only ("param types mismatch
+  param: <name>"), with no PARAM_VALUE. ArduPilot takes the value as its own type whatever the field says.
 - PARAM_SET of a known name: stored whatever its range (``ParamTable.store``) and echoed in a PARAM_VALUE; this
   vehicle flies it clamped into its range and logs that it did. A value that cannot be decoded (NaN, inf) is
   refused with a STATUSTEXT and the unchanged value (a deliberate departure: the emulation has no use for a NaN).
@@ -69,8 +70,6 @@ class ParamProtocol:
         params = self._v.params
         if m.param_index >= 0:
             name = params.name_at(m.param_index)
-            if name is None and self.px4:
-                self._text(M.MAV_SEVERITY_INFO, f"[pm] unknown param ID: {m.param_index}")
         else:
             name = param_id(m.param_id)
             name = name if name in params else None
@@ -88,14 +87,10 @@ class ParamProtocol:
         name = param_id(m.param_id)
         if name not in params:
             log.info("PARAM_SET for unknown parameter %r ignored", name)
-            if self.px4:
-                self._text(M.MAV_SEVERITY_INFO, f"[pm] unknown param: {name}")
-            v.flush_events_now()
             return
         d = params.definition(name)
         if self.px4 and m.param_type in _PX4_TYPES and m.param_type != d.param_type:
-            self._text(M.MAV_SEVERITY_INFO, f"[pm] param types mismatch param: {name}")
-            v.flush_events_now()
+            log.info("PARAM_SET of %r with the wrong type refused (param types mismatch)", name)
             return
         value = params.decode_wire(name, m.param_value)
         if value is None or not math.isfinite(value):

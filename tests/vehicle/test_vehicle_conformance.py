@@ -14,7 +14,11 @@ from tools.transcript import compare, record
 
 DATA = Path(__file__).parent / "data"
 ON_PURPOSE = {
-    "ardupilot": (),
+    "ardupilot": (
+        # the SITL has a simulated GPS, so it has a home (sent at once); indoors under mocap there is none until a
+        # client sets the global origin (sim_bridge/home.py; GCS_Common.cpp send_home_position needs home_is_set)
+        "request HOME_POSITION, no origin/sent",
+    ),
     "px4": (
         # a subset, checked below: the vehicle has no data for ALTITUDE, ODOMETRY, GLOBAL_POSITION_INT, ...
         "unrequested_streams",
@@ -24,6 +28,9 @@ ON_PURPOSE = {
         "param COM_OBL_RC_ACT/value",
         # ... so offboard loss lands here, where the real SIH (with GPS) returns to launch
         "setpoints stop for 3.5 s, armed on the ground/mode",
+        # SIH has a simulated GPS and so a home: ACCEPTED; indoors, no home, and mavlink_receiver.cpp
+        # handle_request_message_command DENIES a request whose stream sent nothing (sim_bridge/home.py)
+        "request HOME_POSITION, no origin/ack",
     ),
 }
 

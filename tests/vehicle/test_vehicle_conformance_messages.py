@@ -97,24 +97,21 @@ def test_ftp_param_file(link):
 
 
 def test_unknown_parameters(link):
-    """PX4 ``mavlink_parameters.cpp``: PARAM_SET of an unknown name -> STATUSTEXT "[pm] unknown param: NAME", no
-    PARAM_VALUE; PARAM_REQUEST_READ of an unknown index -> "[pm] unknown param ID: N". ArduPilot ``GCS_Param.cpp``:
-    silence for both."""
+    """Silence from both for an unknown name set and an unknown index read: no PARAM_VALUE, no STATUSTEXT. PX4
+    ``mavlink_parameters.cpp`` prints "unknown param" on its console only (``PX4_ERR``); the real PX4 SIH SITL sent
+    no STATUSTEXT (transcript step "param set PVTOL_NO_SUCH"). ArduPilot ``GCS_Param.cpp``: silence."""
     autopilot, v, c = link
     c.conn.mav.param_set_send(1, 1, b"PVTOL_NO_SUCH", 1.0, M.MAV_PARAM_TYPE_REAL32)
     c.conn.mav.param_request_read_send(1, 1, b"", 9999)
     texts = [t.text for t in _gather(c, 0.8, "STATUSTEXT")]
     assert "PVTOL_NO_SUCH" not in c.seen.params
-    if autopilot == "px4":
-        assert "[pm] unknown param: PVTOL_NO_SUCH" in texts and "[pm] unknown param ID: 9999" in texts
-    else:
-        assert not [t for t in texts if "param" in t]
+    assert not [t for t in texts if "param" in t]
 
 
 def test_parameter_set_semantics(link):
     """Out of range: stored and echoed by both (PX4 ``param_set`` checks no range; ArduPilot
-    ``AP_Param::set_float`` neither). PX4 refuses a PARAM_SET whose type is not the parameter's: "[pm] param types
-    mismatch param: NAME", no PARAM_VALUE (``mavlink_parameters.cpp``)."""
+    ``AP_Param::set_float`` neither). PX4 refuses a PARAM_SET whose type is not the parameter's, saying so on its
+    console only (``PX4_ERR`` "param types mismatch param"), with no PARAM_VALUE (``mavlink_parameters.cpp``)."""
     autopilot, v, c = link
     name = "MPC_THR_HOVER" if autopilot == "px4" else "MOT_THST_HOVER"
     c.conn.mav.param_set_send(1, 1, name.encode(), 1.5, M.MAV_PARAM_TYPE_REAL32)
@@ -123,7 +120,7 @@ def test_parameter_set_semantics(link):
     c.conn.mav.param_set_send(1, 1, name.encode(), 0.45, M.MAV_PARAM_TYPE_INT32)
     got = _gather(c, 0.6, "PARAM_VALUE", lambda m: m.param_id == name)
     if autopilot == "px4":
-        assert got == [] and f"[pm] param types mismatch param: {name}" in c.seen.texts
+        assert got == [] and not [t for t in c.seen.texts if "mismatch" in t]
         assert v.params.stored(name) == 1.5
     else:
         assert [m.param_value for m in got] == [pytest.approx(0.45)]
