@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 
-from tools.faults import REPORTED_HOVER, wilson
+from tools.faults import REPORTED_HOVER, success_rates, wilson
 
 __all__ = ["success", "success_table", "mcnemar", "paired_table", "error_magnitudes", "sweep", "failure_modes",
            "ERRORS"]
@@ -21,16 +21,8 @@ def success(row: dict) -> bool:
 
 
 def success_table(rows) -> dict[str, dict]:
-    """Per law: successes, n, rate, 95 % Wilson interval (laws in the order they first appear)."""
-    by_law: dict[str, list[bool]] = {}
-    for r in rows:
-        by_law.setdefault(r["law"], []).append(success(r))
-    out = {}
-    for law, oks in by_law.items():
-        k, n = sum(oks), len(oks)
-        lo, hi = wilson(k, n)
-        out[law] = {"successes": k, "n": n, "rate": k / n if n else None, "ci95": [lo, hi]}
-    return out
+    """Per law: successes, n, rate, 95 % Wilson interval (``tools.faults.success_rates`` on the rows' ``law``)."""
+    return success_rates(rows, law_key="law")
 
 
 def mcnemar(a: list[bool], b: list[bool]) -> dict:

@@ -219,10 +219,12 @@ def monte_carlo_faults(n: int, seed: int) -> list[Fault]:
     return [random_fault(rng, seed * 100_000 + i) for i in range(n)]
 
 
-def success_rates(results: Iterable[dict]) -> dict[str, dict]:
+def success_rates(results: Iterable[dict], law_key: str = "controller") -> dict[str, dict]:
+    """Per law (``r[law_key]``): successes (outcome ``completed``), n, rate, 95 % Wilson interval (laws in the order
+    they first appear)."""
     by_law: dict[str, list[bool]] = {}
     for r in results:
-        by_law.setdefault(r["controller"], []).append(r.get("outcome") == "completed")
+        by_law.setdefault(r[law_key], []).append(r.get("outcome") == "completed")
     out = {}
     for law, oks in by_law.items():
         k, n = sum(oks), len(oks)
