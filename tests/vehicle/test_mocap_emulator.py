@@ -235,14 +235,21 @@ def test_publishes_native_v1_on_the_body_key(sessions):
             done.set()
 
     sub = sub_session.declare_subscriber("mocap/**", on_sample)
+    # The burst of 12 samples leaves faster than real time: a full queue must block, not drop (the default
+    # DROP lost samples under xdist load in CI).
     with MocapEmulator(
-        pub_session, "quad_1", rate_hz=100.0, latency_s=0.02, dropouts=[(0.05, 0.02, "untracked")]
+        pub_session,
+        "quad_1",
+        rate_hz=100.0,
+        latency_s=0.02,
+        dropouts=[(0.05, 0.02, "untracked")],
+        block_on_congestion=True,
     ) as emu:
         assert emu.last_seq == -1
-        assert wait_for_subscribers(emu.publisher, 2.0)
+        assert wait_for_subscribers(emu.publisher, 10.0)
         for t in range(0, 131 * MS, MS):
             emu.update(t, POS, Q, stamp_ns=t)
-        assert done.wait(2.0)
+        assert done.wait(10.0), f"received {len(got)} of 12 samples"
         assert emu.last_seq == 11
     sub.undeclare()
     assert {k for k, _ in got} == {"mocap/quad_1/pose"}
