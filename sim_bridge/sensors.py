@@ -3,6 +3,9 @@
 - ``AttitudeEstimator``: the autopilot's attitude estimate is the true attitude plus a constant pitch bias
   (``attitude_bias_rad``) and white noise on roll, pitch and yaw (``attitude_noise_rad``), the rate estimate the true
   rate plus white noise (``gyro_noise_rad_s``); LOCAL_POSITION_NED gets white position noise (``position_noise_m``).
+  A slowly wandering pitch error, first-order Gauss-Markov (std ``attitude_walk_rad``, correlation time
+  ``attitude_walk_tau_s``), is what a real EKF's tilt estimate does: PX4 SIH's EKF2 pitch wandered 0.75-0.93 deg
+  (std) from the true one with 2.9-7.8 s correlation time in our SITL flights (tests/vehicle/data/sih-estimate.json).
   The autopilot *controls on this estimate* (a biased estimate makes the vehicle fly with a true tilt of ``-bias``
   while reporting the setpoint, as a real one does), and telemetry reports it. Seeded, so lockstep runs repeat.
 - ``DelayLine``: telemetry latency. The content of attitude/position telemetry is the estimate from
@@ -42,10 +45,20 @@ class SensorParams:
     """Std of white noise on LOCAL_POSITION_NED position [m]."""
     telemetry_latency_s: float = 0.0
     """Age of the attitude/position telemetry content [s]."""
+    attitude_walk_rad: float = 0.0
+    """Std of the wandering pitch estimate error (first-order Gauss-Markov) [rad]; 0 = none."""
+    attitude_walk_tau_s: float = 5.0
+    """Correlation time of that error [s]."""
     seed: int = 0
 
     def __post_init__(self) -> None:
-        _check_nonneg(self, ("attitude_noise_rad", "gyro_noise_rad_s", "position_noise_m", "telemetry_latency_s"))
+        _check_nonneg(self, ("attitude_noise_rad", "gyro_noise_rad_s", "position_noise_m", "telemetry_latency_s",
+                             "attitude_walk_rad"))
+        if self.attitude_walk_rad > 0.2:
+            raise ValueError(f"attitude_walk_rad must be <= 0.2 rad, got {self.attitude_walk_rad!r}")
+        tau = self.attitude_walk_tau_s
+        if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not 0.01 <= tau <= 1000:
+            raise ValueError(f"attitude_walk_tau_s must be a number in [0.01, 1000] s, got {tau!r}")
         b = self.attitude_bias_rad
         if isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) or abs(b) > 0.5:
             raise ValueError(f"attitude_bias_rad must be finite and within +-0.5 rad, got {b!r}")
@@ -56,11 +69,15 @@ class SensorParams:
 
 
 class AttitudeEstimator:
-    """Per-step estimate ``(roll, pitch, yaw_offset, pitch_rate)`` and the position noise draw."""
+    """Per-step estimate ``(roll, pitch, yaw_offset, pitch_rate)`` and the position noise draw.
 
-    __slots__ = ("_rng", "_gauss", "_bias", "_att", "_gyro", "_pos", "noisy")
+    ``dt``: the step between ``estimate`` calls [s] (the physics step), for the wandering error's discretisation
+    ``w <- a w + s n``, ``a = exp(-dt / tau)``, ``s = std sqrt(1 - a^2)`` (exact for any step; stationary from the
+    first step, which draws ``w`` from the stationary distribution)."""
 
-    def __init__(self, params: SensorParams | None = None) -> None:
+    __slots__ = ("_rng", "_gauss", "_bias", "_att", "_gyro", "_pos", "noisy", "_walk", "_walk_a", "_walk_s", "_w")
+
+    def __init__(self, params: SensorParams | None = None, dt: float = 0.001) -> None:
         p = params if params is not None else SensorParams()
         self._rng = random.Random(p.seed)
         self._gauss = self._rng.gauss
@@ -68,17 +85,30 @@ class AttitudeEstimator:
         self._att = p.attitude_noise_rad
         self._gyro = p.gyro_noise_rad_s
         self._pos = p.position_noise_m
-        self.noisy = self._att > 0.0 or self._gyro > 0.0
+        self._walk_a = math.exp(-dt / p.attitude_walk_tau_s)
+        self._walk_s = p.attitude_walk_rad * math.sqrt(1.0 - self._walk_a * self._walk_a)
+        # its own stream, so switching the walk on leaves the white-noise draws as they were
+        self._walk = None if p.attitude_walk_rad <= 0.0 else random.Random(p.seed + 0x57A1C)
+        self._w = 0.0 if self._walk is None else self._walk.gauss(0.0, p.attitude_walk_rad)
+        self.noisy = self._att > 0.0 or self._gyro > 0.0 or self._walk is not None
+
+    @property
+    def pitch_error(self) -> float:
+        """The pitch estimate's current error without the white noise [rad]: the bias plus the wandering part."""
+        return self._bias + self._w
 
     def estimate(self, theta: float, thetadot: float) -> tuple[float, float, float, float]:
         if not self.noisy:
             return 0.0, theta + self._bias, 0.0, thetadot
+        if self._walk is not None:
+            self._w = self._walk_a * self._w + self._walk_s * self._walk.gauss(0.0, 1.0)
         g = self._gauss
         a = self._att
+        bias = self._bias + self._w  # + 0.0 without the walk: the same float
         if a > 0.0:
-            roll, pitch, yaw = g(0.0, a), theta + self._bias + g(0.0, a), g(0.0, a)
+            roll, pitch, yaw = g(0.0, a), theta + bias + g(0.0, a), g(0.0, a)
         else:
-            roll, pitch, yaw = 0.0, theta + self._bias, 0.0
+            roll, pitch, yaw = 0.0, theta + bias, 0.0
         rate = thetadot + g(0.0, self._gyro) if self._gyro > 0.0 else thetadot
         return roll, pitch, yaw, rate
 

@@ -82,7 +82,7 @@ class VehicleSim:
         )
         self._vertical = self.autopilot.vertical
         self.autopilot.set_step(self.dt)
-        self.estimator = AttitudeEstimator(cfg.sensors)
+        self.estimator = AttitudeEstimator(cfg.sensors, self.dt)
         self._bias = cfg.sensors.attitude_bias_rad
         self.battery = Battery(cfg.battery)
         self._thrust_scale = self.battery.thrust_scale()
