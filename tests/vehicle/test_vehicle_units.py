@@ -185,7 +185,7 @@ def test_bad_config_names_the_key(data, key):
 def test_bad_toml_file(tmp_path):
     f = tmp_path / "x.toml"
     f.write_text("autopilot = ")
-    with pytest.raises(ValueError, match="not valid TOML"):
+    with pytest.raises(ValueError, match="invalid TOML"):
         load_config(f)
     with pytest.raises(ValueError, match="missing.toml"):
         load_config(tmp_path / "missing.toml")
