@@ -46,13 +46,9 @@ from collections import deque
 from dataclasses import dataclass
 
 from controllers.types import Command, PlanarState, Reference
+from interfaces.config_schema import check, setting
 
 PHASE_OWNERS = ("assist", "law")
-
-
-def _positive(name: str, v) -> None:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,43 +66,27 @@ class AssistConfig:
     ``attitude_alignment_tau_s``). ``rate_observer_hz``: a torque law's pitch rate is the rate it commanded plus
     the measured tracking error low-passed at this frequency (``CommandedRateObserver``; 0 = the measured rate)."""
 
-    enabled: bool = True
-    takeoff: str = "assist"
-    landing: str = "assist"
-    kp_z_per_s2: float = 4.0
-    kd_z_per_s: float = 4.0
-    kp_x_per_s2: float = 1.0
-    kd_x_per_s: float = 1.6
-    tilt_max_deg: float = 15.0
-    settle_min_s: float = 3.0
-    settle_window_s: float = 2.0
-    settle_hover_tolerance: float = 0.005
-    settle_max_s: float = 20.0
-    disturbance_observer: bool = True
-    disturbance_bandwidth_rad_s: float = 1.2
-    disturbance_max_m_s2: float = 1.0
-    attitude_alignment: bool = True
-    attitude_alignment_tau_s: float = 0.2
-    rate_observer_hz: float = 2.0
+    enabled: bool = setting(True)
+    takeoff: str = setting("assist", choices=PHASE_OWNERS)
+    landing: str = setting("assist", choices=PHASE_OWNERS)
+    kp_z_per_s2: float = setting(4.0, gt=0)
+    kd_z_per_s: float = setting(4.0, gt=0)
+    kp_x_per_s2: float = setting(1.0, gt=0)
+    kd_x_per_s: float = setting(1.6, gt=0)
+    tilt_max_deg: float = setting(15.0, gt=0, le=45)
+    settle_min_s: float = setting(3.0, gt=0)
+    settle_window_s: float = setting(2.0, gt=0)
+    settle_hover_tolerance: float = setting(0.005, gt=0)
+    settle_max_s: float = setting(20.0, gt=0)
+    disturbance_observer: bool = setting(True)
+    disturbance_bandwidth_rad_s: float = setting(1.2, gt=0)
+    disturbance_max_m_s2: float = setting(1.0, gt=0)
+    attitude_alignment: bool = setting(True)
+    attitude_alignment_tau_s: float = setting(0.2, gt=0)
+    rate_observer_hz: float = setting(2.0, ge=0)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"enabled must be true or false, got {self.enabled!r}")
-        for name in ("takeoff", "landing"):
-            if getattr(self, name) not in PHASE_OWNERS:
-                raise ValueError(f"{name} must be one of {PHASE_OWNERS}, got {getattr(self, name)!r}")
-        for name in ("disturbance_observer", "attitude_alignment"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        for name in ("kp_z_per_s2", "kd_z_per_s", "kp_x_per_s2", "kd_x_per_s", "settle_min_s", "settle_window_s",
-                     "settle_hover_tolerance", "settle_max_s", "disturbance_bandwidth_rad_s",
-                     "disturbance_max_m_s2", "attitude_alignment_tau_s"):
-            _positive(name, getattr(self, name))
-        _positive("tilt_max_deg", self.tilt_max_deg)
-        if self.rate_observer_hz != 0:
-            _positive("rate_observer_hz", self.rate_observer_hz)
-        if self.tilt_max_deg > 45:
-            raise ValueError(f"tilt_max_deg must be <= 45, got {self.tilt_max_deg!r}")
+        check(self)
         if self.settle_max_s < self.settle_min_s:
             raise ValueError(f"settle_max_s must be >= settle_min_s, got {self.settle_max_s} < {self.settle_min_s}")
 

@@ -66,19 +66,10 @@ import math
 from dataclasses import dataclass
 
 from controllers.types import PlanarState
+from interfaces.config_schema import check, setting
 from interfaces.frames import euler_from_quat, planar_from_ned
 
 ATTITUDE_SOURCES = ("mavlink", "mocap")
-
-
-def _require(ok: bool, name: str, message: str, value) -> None:
-    if not ok:
-        raise ValueError(f"{name} {message}, got {value!r}")
-
-
-def _positive(name: str, value) -> None:
-    ok = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value) and value > 0
-    _require(ok, name, "must be a finite number > 0", value)
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,28 +86,19 @@ class EstimatorConfig:
     ``thetadot_cutoff_hz``: low-pass of the MAVLink pitch rate (module docstring; 0 = off).
     """
 
-    attitude_source: str = "mavlink"
-    position_noise_m: float = 1e-3
-    accel_noise_psd: float = 0.05
-    angle_noise_rad: float = 2e-3
-    angle_accel_noise_psd: float = 2.0
-    initial_velocity_std_mps: float = 1.0
-    reset_gap_s: float = 0.5
-    latency_compensation: bool = False
-    max_latency_compensation_s: float = 0.05
-    thetadot_cutoff_hz: float = 10.0
+    attitude_source: str = setting("mavlink", choices=ATTITUDE_SOURCES)
+    position_noise_m: float = setting(1e-3, gt=0)
+    accel_noise_psd: float = setting(0.05, gt=0, unit="m²/s³")
+    angle_noise_rad: float = setting(2e-3, gt=0)
+    angle_accel_noise_psd: float = setting(2.0, gt=0, unit="rad²/s³")
+    initial_velocity_std_mps: float = setting(1.0, gt=0)
+    reset_gap_s: float = setting(0.5, gt=0)
+    latency_compensation: bool = setting(False)
+    max_latency_compensation_s: float = setting(0.05, gt=0)
+    thetadot_cutoff_hz: float = setting(10.0, ge=0, le=1000)
 
     def __post_init__(self) -> None:
-        _require(self.attitude_source in ATTITUDE_SOURCES, "attitude_source", f"must be one of {ATTITUDE_SOURCES}",
-                 self.attitude_source)
-        for name in ("position_noise_m", "accel_noise_psd", "angle_noise_rad", "angle_accel_noise_psd",
-                     "initial_velocity_std_mps", "reset_gap_s", "max_latency_compensation_s"):
-            _positive(name, getattr(self, name))
-        _require(isinstance(self.latency_compensation, bool), "latency_compensation", "must be a bool",
-                 self.latency_compensation)
-        c = self.thetadot_cutoff_hz
-        _require(not isinstance(c, bool) and isinstance(c, int | float) and math.isfinite(c) and 0 <= c <= 1000,
-                 "thetadot_cutoff_hz", "must be a number in [0, 1000] (0 = off)", c)
+        check(self)
 
 
 class ConstantVelocityKalman:

@@ -31,6 +31,7 @@ import enum
 import math
 from dataclasses import dataclass, field
 
+from interfaces.config_schema import check, setting
 from offboard.setpoint import AttitudeSetpoint
 
 
@@ -76,11 +77,6 @@ class Failsafe:
                 "detail": self.detail}
 
 
-def _positive(name: str, v) -> None:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-
-
 @dataclass(frozen=True, slots=True)
 class Geofence:
     """Box in planar coordinates [m]: ``x`` along the flight line, ``y`` lateral (right of it), ``z`` altitude.
@@ -89,22 +85,18 @@ class Geofence:
     room. ``enabled = False`` turns the check off (e.g. a simulated vehicle with no room).
     """
 
-    enabled: bool = True
-    x_min_m: float = -3.5
-    x_max_m: float = 6.5
-    y_min_m: float = -1.5
-    y_max_m: float = 1.5
-    z_min_m: float = -0.5
-    z_max_m: float = 3.0
+    enabled: bool = setting(True)
+    x_min_m: float = setting(-3.5)
+    x_max_m: float = setting(6.5)
+    y_min_m: float = setting(-1.5)
+    y_max_m: float = setting(1.5)
+    z_min_m: float = setting(-0.5)
+    z_max_m: float = setting(3.0)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"enabled must be a bool, got {self.enabled!r}")
+        check(self)
         for axis in "xyz":
             lo, hi = getattr(self, f"{axis}_min_m"), getattr(self, f"{axis}_max_m")
-            for name, v in ((f"{axis}_min_m", lo), (f"{axis}_max_m", hi)):
-                if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                    raise ValueError(f"{name} must be a finite number, got {v!r}")
             if lo >= hi:
                 raise ValueError(f"{axis}_min_m must be < {axis}_max_m, got {lo} >= {hi}")
 
@@ -124,23 +116,17 @@ class FailsafeConfig:
     """Thresholds ([s], [deg]); see the module table. ``tilt_limit_deg`` is the *measured* tilt that aborts, above
     the setpoint limit ``attitude.tilt_max_deg``."""
 
-    mocap_timeout_s: float = 0.2
-    attitude_timeout_s: float = 0.2
-    heartbeat_timeout_s: float = 1.5
-    tilt_limit_deg: float = 60.0
-    thrust_saturation_timeout_s: float = 1.0
+    mocap_timeout_s: float = setting(0.2, gt=0)
+    attitude_timeout_s: float = setting(0.2, gt=0)
+    heartbeat_timeout_s: float = setting(1.5, gt=0)
+    tilt_limit_deg: float = setting(60.0, gt=0, lt=90)
+    thrust_saturation_timeout_s: float = setting(1.0, gt=0)
     geofence: Geofence = field(default_factory=Geofence)
-    fallback_thrust_ratio: float = 0.9
+    fallback_thrust_ratio: float = setting(0.9, gt=0, lt=1)
     """Fallback descent thrust as a fraction of hover thrust (open loop: ~0.1 g downward on a linear thrust map)."""
 
     def __post_init__(self) -> None:
-        for name in ("mocap_timeout_s", "attitude_timeout_s", "heartbeat_timeout_s", "thrust_saturation_timeout_s",
-                     "tilt_limit_deg", "fallback_thrust_ratio"):
-            _positive(name, getattr(self, name))
-        if not self.tilt_limit_deg < 90:
-            raise ValueError(f"tilt_limit_deg must be in (0, 90), got {self.tilt_limit_deg!r}")
-        if not self.fallback_thrust_ratio < 1:
-            raise ValueError(f"fallback_thrust_ratio must be in (0, 1), got {self.fallback_thrust_ratio!r}")
+        check(self)
         if not isinstance(self.geofence, Geofence):
             raise ValueError(f"geofence must be a Geofence, got {self.geofence!r}")
 

@@ -39,8 +39,9 @@ that bookkeeping).
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
+
+from interfaces.config_schema import check, setting
 
 
 class FlightState(enum.Enum):
@@ -154,31 +155,23 @@ class FsmConfig:
     ``stop_timeout_s``: STOPPING's command not answered (DONE).
     """
 
-    min_idle_stream_s: float = 1.0
-    wait_inputs_timeout_s: float | None = 30.0
-    arm_timeout_s: float | None = 5.0
-    offboard_timeout_s: float | None = 5.0
-    takeoff_timeout_s: float | None = 60.0
-    land_timeout_s: float | None = 60.0
-    spool_down_s: float = 1.0
-    landed_wait_s: float = 3.0
-    disarm_timeout_s: float | None = 10.0
-    failsafe_land_timeout_s: float | None = 60.0
-    stop_timeout_s: float = 3.0
+    min_idle_stream_s: float = setting(1.0, ge=1.0)
+    wait_inputs_timeout_s: float | None = setting(30.0, gt=0)
+    arm_timeout_s: float | None = setting(5.0, gt=0)
+    offboard_timeout_s: float | None = setting(5.0, gt=0)
+    takeoff_timeout_s: float | None = setting(60.0, gt=0)
+    land_timeout_s: float | None = setting(60.0, gt=0)
+    spool_down_s: float = setting(1.0, gt=0)
+    landed_wait_s: float = setting(3.0, gt=0)
+    disarm_timeout_s: float | None = setting(10.0, gt=0)
+    failsafe_land_timeout_s: float | None = setting(60.0, gt=0)
+    stop_timeout_s: float = setting(3.0, gt=0)
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            v = getattr(self, name)
-            if v is None and name in _OPTIONAL_TIMEOUTS:
-                continue
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if self.min_idle_stream_s < 1.0:
-            raise ValueError(f"min_idle_stream_s must be >= 1.0 (PX4 needs >= 1 s), got {self.min_idle_stream_s}")
-
-
-_OPTIONAL_TIMEOUTS = frozenset({"wait_inputs_timeout_s", "arm_timeout_s", "offboard_timeout_s", "takeoff_timeout_s",
-                                "land_timeout_s", "disarm_timeout_s", "failsafe_land_timeout_s"})
+        v = self.min_idle_stream_s
+        if not isinstance(v, bool) and isinstance(v, int | float) and 0 < v < 1.0:  # say why, not just the range
+            raise ValueError(f"min_idle_stream_s must be >= 1.0 (PX4 needs >= 1 s), got {v}")
+        check(self)
 _DEFAULT_FSM = FsmConfig()
 
 

@@ -20,12 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from interfaces.config_schema import check, setting
 from offboard.setpoint import AttitudeSetpoint
-
-
-def _positive(name: str, v) -> None:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,19 +32,15 @@ class LandingConfig:
     in DISARM, after ``force_disarm_after_s`` [s] still armed while the mocap shows the vehicle resting on the ground
     (height and speed as for touchdown), send a forced disarm (21196); off = leave it to the autopilot."""
 
-    touchdown_height_m: float = 0.05
-    touchdown_speed_mps: float = 0.15
-    touchdown_hold_s: float = 0.3
-    below_ground_m: float = 0.3
-    force_disarm_on_ground: bool = True
-    force_disarm_after_s: float = 6.0
+    touchdown_height_m: float = setting(0.05, gt=0)
+    touchdown_speed_mps: float = setting(0.15, gt=0)
+    touchdown_hold_s: float = setting(0.3, gt=0)
+    below_ground_m: float = setting(0.3, gt=0)
+    force_disarm_on_ground: bool = setting(True)
+    force_disarm_after_s: float = setting(6.0, gt=0)
 
     def __post_init__(self) -> None:
-        for name in ("touchdown_height_m", "touchdown_speed_mps", "touchdown_hold_s", "below_ground_m",
-                     "force_disarm_after_s"):
-            _positive(name, getattr(self, name))
-        if not isinstance(self.force_disarm_on_ground, bool):
-            raise ValueError(f"force_disarm_on_ground must be true or false, got {self.force_disarm_on_ground!r}")
+        check(self)
 
 
 class GroundReference:

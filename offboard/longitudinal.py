@@ -36,30 +36,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from interfaces.config_schema import check, setting
 from interfaces.frames import Quat, quat_from_euler
-
-
-def _check(ok: bool, name: str, message: str, value) -> None:
-    if not ok:
-        raise ValueError(f"{name} {message}, got {value!r}")
 
 
 @dataclass(frozen=True, slots=True)
 class LateralGains:
     """Lateral PD: ``kp_rad_per_m`` [rad/m], ``kd_rad_per_mps`` [rad/(m/s)], ``roll_max_deg`` [deg] in (0, 45]."""
 
-    kp_rad_per_m: float = 0.1
-    kd_rad_per_mps: float = 0.14
-    roll_max_deg: float = 10.0
+    kp_rad_per_m: float = setting(0.1, ge=0)
+    kd_rad_per_mps: float = setting(0.14, ge=0)
+    roll_max_deg: float = setting(10.0, gt=0, le=45)
 
     def __post_init__(self) -> None:
-        for name in ("kp_rad_per_m", "kd_rad_per_mps"):
-            v = getattr(self, name)
-            _check(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v >= 0, name,
-                   "must be a finite number >= 0", v)
-        r = self.roll_max_deg
-        _check(isinstance(r, int | float) and not isinstance(r, bool) and 0 < r <= 45, "roll_max_deg",
-               "must be in (0, 45]", r)
+        check(self)
 
     @property
     def roll_max(self) -> float:

@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 from controllers.types import Reference
+from interfaces.config_schema import check, from_table, setting
 
 MISSION_KINDS = ("paper", "setpoints", "trajectory")
 
@@ -398,30 +399,25 @@ class MissionConfig:
     ``takeoff_tolerance_m`` [m]: how close to the mission start counts as arrived.
     """
 
-    kind: str = "paper"
+    kind: str = setting("paper", choices=MISSION_KINDS)
     file: str = ""
     setpoints: tuple[tuple[float, float, float], ...] = ()
     duration_s: float | None = None
-    start_x_m: float | None = None
-    start_z_m: float | None = None
-    takeoff_speed_mps: float = 0.5
-    land_speed_mps: float = 0.3
-    ramp_s: float = 1.0
-    takeoff_tolerance_m: float = 0.05
+    start_x_m: float | None = setting(None)
+    start_z_m: float | None = setting(None)
+    takeoff_speed_mps: float = setting(0.5, gt=0)
+    land_speed_mps: float = setting(0.3, gt=0)
+    ramp_s: float = setting(1.0, gt=0)
+    takeoff_tolerance_m: float = setting(0.05, gt=0)
 
     def __post_init__(self) -> None:
-        if self.kind not in MISSION_KINDS:
-            raise ValueError(f"kind must be one of {MISSION_KINDS}, got {self.kind!r}")
+        check(self)
         if self.kind == "trajectory" and not self.file:
             raise ValueError("file must name a t,x,z CSV when kind = 'trajectory'")
         if self.kind == "setpoints" and not self.file and not self.setpoints:
             raise ValueError("setpoints must list [t, x, z] rows (or file name a CSV) when kind = 'setpoints'")
         if (self.start_x_m is None) != (self.start_z_m is None):
             raise ValueError("start_x_m and start_z_m must be given together")
-        for name in ("takeoff_speed_mps", "land_speed_mps", "ramp_s", "takeoff_tolerance_m"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ValueError(f"duration_s must be > 0, got {self.duration_s!r}")
 
@@ -462,16 +458,9 @@ def load_mission(spec: str | Path) -> Mission:
             raise ValueError(f"{path}: cannot read mission file ({exc.strerror or exc})") from None
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"{path}: invalid TOML: {exc}") from None
-        table = data.get("mission", data)
-        known = set(MissionConfig.__dataclass_fields__)
-        unknown = sorted(set(table) - known)
-        if unknown:
-            raise ValueError(f"{path}: unknown key mission.{unknown[0]} (known: {', '.join(sorted(known))})")
-        if "setpoints" in table:
-            table = {**table, "setpoints": tuple(tuple(p) for p in table["setpoints"])}
         try:
-            cfg = MissionConfig(**table)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{path}: mission.{exc}") from None
+            cfg = from_table(MissionConfig, data.get("mission", data), "mission.")
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
         return build_mission(cfg, base_dir=path.parent)
     raise ValueError(f"mission {str(spec)!r}: expected 'paper', a .csv trajectory or a .toml mission file")

@@ -27,70 +27,16 @@ from hypothesis import strategies as st
 
 import offboard.config as off
 import sim_bridge.config as veh
-
-# --------------------------------------------------------------------------------------------------- TOML writing
-
-_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def _key(k: str) -> str:
-    return k if _BARE.match(k) else _string(k)
-
-
-def _string(s: str) -> str:
-    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
-
-
-def _value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return _string(v)
-    if isinstance(v, dt.datetime | dt.date | dt.time):
-        return v.isoformat()
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"cannot write {v!r}")
-
-
-def to_toml(data: dict, prefix: tuple[str, ...] = ()) -> str:
-    lines = []
-    if prefix:
-        lines.append("[" + ".".join(_key(k) for k in prefix) + "]")
-    lines += [f"{_key(k)} = {_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
-    for k, v in data.items():
-        if isinstance(v, dict):
-            lines.append(to_toml(v, (*prefix, k)))
-    return "\n".join(lines) + "\n"
-
+from interfaces.config_schema import dumps, to_dict
 
 # --------------------------------------------------------------------------------------------------- base configs
+
+to_toml = dumps  # the toolkit's writer: any TOML value, nan/inf, dates and times, odd keys quoted
 
 
 def as_table(obj) -> dict:
     """A config dataclass as the TOML table that reproduces it (None left out)."""
-    out = {}
-    for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
-        if v is None:
-            continue
-        if dataclasses.is_dataclass(v):
-            out[f.name] = as_table(v)
-        elif isinstance(v, tuple):
-            out[f.name] = [list(e) if isinstance(e, tuple) else e for e in v]
-        else:
-            out[f.name] = v
-    return out
+    return to_dict(obj, drop_none=True)
 
 
 def schema(cls, prefix=()) -> dict[tuple[str, ...], list[str]]:
@@ -202,23 +148,40 @@ def check_load(loader, tmp_path: Path, data: dict, named: set[str]) -> None:
     text = to_toml(data)
     path.write_text(text, encoding="utf-8")
     try:
-        loader(path)
+        cfg = loader(path)
     except ValueError as exc:
         msg = str(exc).replace(str(path), "<file>")
-        assert "invalid TOML" not in msg and "not valid TOML" not in msg, (msg, text)  # our writer's fault
+        assert "invalid TOML" not in msg, (msg, text)  # our writer's fault
         assert any(names(msg, n) for n in named), f"the message names none of {sorted(named)[:12]}: {msg}"
-    # any other exception propagates: that is the finding
+        return
+    # any other exception propagates: that is the finding. A config that loads writes back to the same config.
+    assert round_trip(loader, tmp_path, cfg) == cfg, text
+
+
+def round_trip(loader, tmp_path: Path, cfg):
+    """``cfg`` written by the module's ``config_to_toml`` and loaded again."""
+    writer = off.config_to_toml if isinstance(cfg, off.OffboardConfig) else veh.config_to_toml
+    path = tmp_path / "written.toml"
+    path.write_text(writer(cfg), encoding="utf-8")
+    return loader(path)
 
 
 CFG = settings(max_examples=200, deadline=None, derandomize=True,
                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 
-def test_bases_load(tmp_path):
-    for loader, base in ((off.load_config, OFF_BASE), (veh.load_config, VEH_BASE)):
+def test_bases_load_back_to_the_configs_they_were_written_from(tmp_path):
+    """The default configs written as TOML (the fuzzing's starting points) load to equal configs, and so does
+    what each module's own writer makes of them."""
+    cases = ((off.load_config, OFF_BASE, off.OffboardConfig()),
+             (veh.load_config, VEH_BASE, veh.VehicleConfig(params=(("MPC_THR_HOVER", 0.5),))))
+    for loader, base, expected in cases:
         p = tmp_path / "base.toml"
         p.write_text(to_toml(base), encoding="utf-8")
-        loader(p)
+        cfg = loader(p)
+        assert cfg == expected
+        assert round_trip(loader, tmp_path, cfg) == expected
+        assert cfg != dataclasses.replace(expected, psi_line_deg=1.0)  # equality sees a changed leaf
 
 
 @CFG

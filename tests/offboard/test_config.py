@@ -117,7 +117,7 @@ def test_module_docstring_example_loads():
         ({"estimator": {"latency_compensation": 1}}, "estimator.latency_compensation must be true or false"),
         ({"thrust": {"hover_thrust": 1.5}}, "thrust.hover_thrust must be a finite number"),
         ({"thrust": {"thrust_min": 0.5, "thrust_max": 0.4}}, "thrust.thrust_min must be < thrust_max"),
-        ({"lateral": {"roll_max_deg": 50}}, "lateral.roll_max_deg must be in (0, 45]"),
+        ({"lateral": {"roll_max_deg": 50}}, "lateral.roll_max_deg must be a finite number > 0 and <= 45"),
         ({"attitude": {"tilt_max_deg": 65}}, "attitude.tilt_max_deg must be below failsafe.tilt_limit_deg"),
         ({"mission": {"kind": "circle"}}, "mission.kind must be one of"),
         ({"mission": {"setpoints": [[0, 1]]}}, "mission.setpoints[0] must have 3 elements"),

@@ -210,7 +210,7 @@ def test_mission_config_and_load(tmp_path):
     assert isinstance(load_mission(toml), TrajectoryMission)  # relative to the TOML file
     toml2 = _write(tmp_path, "s.toml", 'kind = "setpoints"\nsetpoints = [[0, 1, 1], [3, 2, 1]]\nduration_s = 6\n')
     assert load_mission(toml2).reference(4).x_d == 2
-    with pytest.raises(ValueError, match="unknown key mission.speed"):
+    with pytest.raises(ValueError, match="unknown key 'mission.speed'"):
         load_mission(_write(tmp_path, "bad.toml", "speed = 3\n"))
     with pytest.raises(ValueError, match="mission.kind must be one of"):
         load_mission(_write(tmp_path, "bad2.toml", 'kind = "loop"\n'))
