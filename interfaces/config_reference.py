@@ -19,10 +19,11 @@ from interfaces.config_schema import field_types, optional_type, spec_of, toml_v
 __all__ = ["section_markdown", "unit_of", "attribute_docs"]
 
 UNIT_SUFFIXES = (
-    ("_deg_s", "deg/s"), ("_rad_s", "rad/s"), ("_m_s2", "m/s²"), ("_kgm2", "kg m²"), ("_per_s", "1/s"),
-    ("_rad_per_m", "rad/m"), ("_rad_per_mps", "rad/(m/s)"), ("_mps", "m/s"), ("_m_s", "m/s"), ("_hz", "Hz"),
-    ("_ms", "ms"), ("_us", "µs"), ("_deg", "deg"), ("_rad", "rad"), ("_kg", "kg"), ("_mb", "MiB"), ("_n", "N"),
-    ("_m", "m"), ("_s", "s"), ("_v", "V"), ("_a", "A"), ("_mah", "mAh"),
+    ("_deg_s", "deg/s"), ("_rad_s2", "rad/s²"), ("_rad_s", "rad/s"), ("_m_s2", "m/s²"), ("_kgm2", "kg m²"),
+    ("_per_s2", "1/s²"), ("_per_s", "1/s"), ("_rad_per_m", "rad/m"), ("_rad_per_mps", "rad/(m/s)"),
+    ("_mps", "m/s"), ("_m_s", "m/s"), ("_hz", "Hz"), ("_pct", "%"), ("_ohm", "Ω"), ("_mah", "mAh"), ("_ms", "ms"),
+    ("_us", "µs"), ("_deg", "deg"), ("_rad", "rad"), ("_kg", "kg"), ("_mb", "MiB"), ("_n", "N"), ("_m", "m"),
+    ("_s", "s"), ("_v", "V"), ("_a", "A"),
 )
 """Name suffix -> unit (DESIGN.md: units live in names), longest first."""
 

@@ -19,7 +19,9 @@ lives in :class:`PitchRateController` and ``dt`` is an argument.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+
+from interfaces.config_schema import check, setting
 
 __all__ = ["AttitudeControlParams", "PitchRateController", "pitch_rate_setpoint"]
 
@@ -28,33 +30,23 @@ __all__ = ["AttitudeControlParams", "PitchRateController", "pitch_rate_setpoint"
 class AttitudeControlParams:
     """Default gains of the emulated attitude controller (documented PX4 equivalents in the module docstring)."""
 
-    attitude_p_per_s: float = 6.5
+    attitude_p_per_s: float = setting(6.5, gt=0)
     """Pitch angle P [1/s]: rate setpoint per angle error (PX4 MC_PITCH_P)."""
-    rate_max_deg_s: float = 220.0
+    rate_max_deg_s: float = setting(220.0, gt=0)
     """Pitch rate setpoint limit [deg/s] (PX4 MC_PITCHRATE_MAX)."""
-    tilt_max_deg: float = 45.0
+    tilt_max_deg: float = setting(45.0, gt=0, lt=90)
     """Pitch setpoint limit [deg] (PX4 MPC_TILTMAX_AIR)."""
-    rate_p_per_s: float = 20.0
+    rate_p_per_s: float = setting(20.0, gt=0)
     """Rate P [1/s]: angular acceleration per rate error."""
-    rate_i_per_s2: float = 10.0
+    rate_i_per_s2: float = setting(10.0, ge=0)
     """Rate I [1/s^2]."""
-    rate_d: float = 0.0
+    rate_d: float = setting(0.0, ge=0, unit="1")
     """Rate D [-]: angular acceleration per rate derivative (on the measurement)."""
-    rate_i_limit_rad_s2: float = 5.0
+    rate_i_limit_rad_s2: float = setting(5.0, ge=0)
     """Limit of the integral term [rad/s^2] (PX4 MC_PR_INT_LIM, in physical units)."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{f.name} must be a finite number, got {value!r}")
-            if value < 0:
-                raise ValueError(f"{f.name} must be >= 0, got {value!r}")
-        for name in ("attitude_p_per_s", "rate_max_deg_s", "tilt_max_deg", "rate_p_per_s"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-        if self.tilt_max_deg >= 90:
-            raise ValueError(f"tilt_max_deg must be < 90, got {self.tilt_max_deg!r}")
+        check(self)
 
     @property
     def rate_max_rad_s(self) -> float:

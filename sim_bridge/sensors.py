@@ -15,44 +15,31 @@
 
 from __future__ import annotations
 
-import math
 import random
 from collections import deque
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+
+from interfaces.config_schema import check, setting
 
 __all__ = ["SensorParams", "AttitudeEstimator", "DelayLine", "BatteryParams", "Battery"]
 
 
-def _check_nonneg(obj, names) -> None:
-    for name in names:
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-
-
 @dataclass(frozen=True, slots=True)
 class SensorParams:
-    attitude_noise_rad: float = 0.0
+    attitude_noise_rad: float = setting(0.0, ge=0)
     """Std of white noise on the roll/pitch/yaw estimate [rad]."""
-    attitude_bias_rad: float = 0.0
+    attitude_bias_rad: float = setting(0.0, ge=-0.5, le=0.5)
     """Constant pitch estimate bias [rad] (any sign)."""
-    gyro_noise_rad_s: float = 0.0
+    gyro_noise_rad_s: float = setting(0.0, ge=0)
     """Std of white noise on the body rate estimate [rad/s]."""
-    position_noise_m: float = 0.0
+    position_noise_m: float = setting(0.0, ge=0)
     """Std of white noise on LOCAL_POSITION_NED position [m]."""
-    telemetry_latency_s: float = 0.0
+    telemetry_latency_s: float = setting(0.0, ge=0, le=1)
     """Age of the attitude/position telemetry content [s]."""
-    seed: int = 0
+    seed: int = setting(0)
 
     def __post_init__(self) -> None:
-        _check_nonneg(self, ("attitude_noise_rad", "gyro_noise_rad_s", "position_noise_m", "telemetry_latency_s"))
-        b = self.attitude_bias_rad
-        if isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) or abs(b) > 0.5:
-            raise ValueError(f"attitude_bias_rad must be finite and within +-0.5 rad, got {b!r}")
-        if self.telemetry_latency_s > 1.0:
-            raise ValueError(f"telemetry_latency_s must be <= 1 s, got {self.telemetry_latency_s!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+        check(self)
 
 
 class AttitudeEstimator:
@@ -108,35 +95,27 @@ class DelayLine:
 
 @dataclass(frozen=True, slots=True)
 class BatteryParams:
-    cells: int = 4
-    capacity_mah: float = 5000.0
-    cell_full_v: float = 4.2
-    cell_empty_v: float = 3.5
-    internal_resistance_ohm: float = 0.02
-    idle_current_a: float = 0.5
+    cells: int = setting(4, ge=1, le=14)
+    capacity_mah: float = setting(5000.0, gt=0)
+    cell_full_v: float = setting(4.2, ge=0)
+    cell_empty_v: float = setting(3.5, ge=0)
+    internal_resistance_ohm: float = setting(0.02, ge=0)
+    idle_current_a: float = setting(0.5, ge=0)
     """Current drawn disarmed and at zero thrust [A]."""
-    hover_current_a: float = 10.0
+    hover_current_a: float = setting(10.0, ge=0)
     """Extra current at hover thrust [A]."""
-    critical_pct: float = 10.0
+    critical_pct: float = setting(10.0, ge=0, le=100)
     """Below this remaining charge [%] arming is refused and SYS_STATUS reports critical."""
-    initial_pct: float = 100.0
-    thrust_follows_voltage: bool = False
+    initial_pct: float = setting(100.0, ge=0, le=100)
+    thrust_follows_voltage: bool = setting(False)
     """Motor thrust at a given command scales with (V / V_ref)^2 (a brushless motor's speed goes with the voltage,
     its thrust with the speed squared), V_ref = the full pack at hover current, so a full pack hovers as before and
     an empty one gives (cell_empty_v / cell_full_v)^2 of it. Off by default: every flight metric stays as it was."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.cells, bool) or not isinstance(self.cells, int) or not 1 <= self.cells <= 14:
-            raise ValueError(f"cells must be an integer in [1, 14], got {self.cells!r}")
-        if not isinstance(self.thrust_follows_voltage, bool):
-            raise ValueError(f"thrust_follows_voltage must be true or false, got {self.thrust_follows_voltage!r}")
-        _check_nonneg(self, [f.name for f in fields(self) if f.name not in ("cells", "thrust_follows_voltage")])
-        if self.capacity_mah <= 0:
-            raise ValueError(f"capacity_mah must be > 0, got {self.capacity_mah!r}")
+        check(self)
         if self.cell_empty_v >= self.cell_full_v:
             raise ValueError("cell_empty_v must be < cell_full_v")
-        if not 0 <= self.initial_pct <= 100 or not 0 <= self.critical_pct <= 100:
-            raise ValueError("initial_pct and critical_pct must be in [0, 100]")
 
 
 class Battery:

@@ -12,38 +12,31 @@ frozen while the output or the motors clip (anti-windup).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+
+from interfaces.config_schema import check, setting
 
 __all__ = ["VerticalControlParams", "ClimbRateController"]
 
 
 @dataclass(frozen=True, slots=True)
 class VerticalControlParams:
-    vel_p_per_s: float = 4.0
+    vel_p_per_s: float = setting(4.0, gt=0)
     """Acceleration per climb-rate error [1/s] (PX4 MPC_Z_VEL_P_ACC)."""
-    vel_i_per_s2: float = 2.0
+    vel_i_per_s2: float = setting(2.0, ge=0)
     """Integral gain [1/s^2] (PX4 MPC_Z_VEL_I_ACC)."""
-    vel_i_limit_m_s2: float = 4.0
+    vel_i_limit_m_s2: float = setting(4.0, ge=0)
     """Limit of the integral term [m/s^2]."""
-    accel_max_m_s2: float = 5.0
+    accel_max_m_s2: float = setting(5.0, ge=0)
     """Limit of the acceleration demand, up and down [m/s^2]."""
-    thrust_min: float = 0.05
+    thrust_min: float = setting(0.05, ge=0, lt=1)
     """Lowest normalized thrust the loop commands in flight (PX4 MPC_THR_MIN-like)."""
-    setpoint_accel_m_s2: float = 2.0
+    setpoint_accel_m_s2: float = setting(2.0, ge=0)
     """The climb-rate setpoint is ramped at this rate [m/s^2] (PX4 smooths its setpoints likewise), with the ramp as
     acceleration feed-forward; 0 = steps."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{f.name} must be a finite number, got {value!r}")
-            if value < 0:
-                raise ValueError(f"{f.name} must be >= 0, got {value!r}")
-        if self.vel_p_per_s <= 0:
-            raise ValueError(f"vel_p_per_s must be > 0, got {self.vel_p_per_s!r}")
-        if self.thrust_min >= 1:
-            raise ValueError(f"thrust_min must be < 1, got {self.thrust_min!r}")
+        check(self)
 
 
 class ClimbRateController:
