@@ -13,8 +13,9 @@ import dataclasses
 import functools
 import inspect
 import textwrap
+import typing
 
-from interfaces.config_schema import field_types, optional_type, spec_of, toml_value
+from interfaces.config_schema import field_types, is_pairs, optional_type, spec_of, toml_value
 
 __all__ = ["section_markdown", "unit_of", "attribute_docs"]
 
@@ -64,8 +65,10 @@ def class_doc(cls) -> str:
 def _type_name(tp) -> str:
     inner, optional = optional_type(tp)
     name = {bool: "bool", int: "integer", float: "float", str: "string"}.get(inner)
+    if name is None and typing.get_origin(inner) is tuple:
+        name = "table (NAME = number)" if is_pairs(typing.get_args(inner)) else "array"
     if name is None:
-        name = "array" if getattr(inner, "__origin__", None) is tuple else getattr(inner, "__name__", str(inner))
+        name = getattr(inner, "__name__", str(inner))
     return name + (" (optional)" if optional else "")
 
 
@@ -102,7 +105,10 @@ def section_markdown(cls, table: str, level: int = 3) -> str:
             continue
         spec = spec_of(f)
         rng = spec.range_text(integer=inner is int) if spec is not None and inner is not bool else ""
-        rows.append(f"| `{f.name}` | {_type_name(hints[f.name])} | {_default(getattr(instance, f.name))} | "
+        value = getattr(instance, f.name)
+        if typing.get_origin(inner) is tuple and is_pairs(typing.get_args(inner)):
+            value = dict(value)
+        rows.append(f"| `{f.name}` | {_type_name(hints[f.name])} | {_default(value)} | "
                     f"{_cell(rng)} | {unit_of(f)} | {_cell(docs.get(f.name, ''))} |")
     if rows:
         parts.append("| key | type | default | range | unit | description |\n|---|---|---|---|---|---|\n"

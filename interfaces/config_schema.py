@@ -35,7 +35,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 __all__ = ["Spec", "setting", "check", "spec_of", "field_types", "optional_type", "from_table", "load_file",
-           "to_dict", "dumps", "toml_value"]
+           "to_dict", "dumps", "toml_value", "is_pairs"]
 
 _META = "pvtol.config"
 
@@ -207,7 +207,7 @@ def _convert(tp, value, key: str):
 
 
 def _convert_tuple(args: tuple, value, key: str) -> tuple:
-    if _is_pairs(args) and isinstance(value, Mapping):  # NAME = number table, kept in its order, values as written
+    if is_pairs(args) and isinstance(value, Mapping):  # NAME = number table, kept in its order, values as written
         for k, v in value.items():
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise ValueError(f"{key}.{k} must be a number, got {v!r}")
@@ -221,7 +221,7 @@ def _convert_tuple(args: tuple, value, key: str) -> tuple:
     return tuple(_convert(a, v, f"{key}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
 
 
-def _is_pairs(args: tuple) -> bool:
+def is_pairs(args: tuple) -> bool:
     """``tuple[tuple[str, T], ...]``: a table of named values (e.g. MAVLink parameters)."""
     return (len(args) == 2 and args[1] is Ellipsis and typing.get_origin(args[0]) is tuple
             and len(typing.get_args(args[0])) == 2 and typing.get_args(args[0])[0] is str)
@@ -239,7 +239,7 @@ def to_dict(cfg, *, drop_none: bool = False, pairs_as_tables: bool = False) -> d
             continue
         if dataclasses.is_dataclass(v):
             out[f.name] = to_dict(v, drop_none=drop_none, pairs_as_tables=pairs_as_tables)
-        elif isinstance(v, tuple) and pairs_as_tables and _is_pairs(typing.get_args(optional_type(hints[f.name])[0])):
+        elif isinstance(v, tuple) and pairs_as_tables and is_pairs(typing.get_args(optional_type(hints[f.name])[0])):
             out[f.name] = dict(v)
         elif isinstance(v, tuple):
             out[f.name] = [_listed(e) for e in v]

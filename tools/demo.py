@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from interfaces.config_schema import dumps
 from offboard.config import OffboardConfig
 from offboard.flight_result import FlightResult
 from tools.metrics import scenario_metrics
@@ -70,25 +71,8 @@ def merge(base: dict, overrides: Mapping | None) -> dict:
 
 
 def to_toml(data: Mapping) -> str:
-    """Minimal TOML writer for the vehicle config (top-level keys, then one level of tables)."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items() if not isinstance(v, Mapping)]
-    for k, v in data.items():
-        if isinstance(v, Mapping):
-            lines.append(f"[{k}]")
-            lines += [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()]
-    return "\n".join(lines) + "\n"
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int | float):
-        return repr(float(v)) if isinstance(v, float) else str(v)
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise ValueError(f"cannot write {v!r} as TOML")
+    """The vehicle config table as TOML text (``interfaces.config_schema.dumps``)."""
+    return dumps(data)
 
 
 @contextlib.contextmanager

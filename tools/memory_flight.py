@@ -93,13 +93,13 @@ def fly_memory(cfg: OffboardConfig, vehicle_settings: dict, *, mission, log_path
     thread. ``relay``: ``sim_bridge.memory_relay.MemoryRelay`` arguments (``sim_bridge.udp_relay.LossyRelay``'s)."""
     from offboard.fly import run as fly_run
     from offboard.memory_transport import MemoryTransport
-    from sim_bridge.config import config_from_mapping
+    from sim_bridge.config import config_from_dict
     from sim_bridge.memory_link import MemoryLink
     from sim_bridge.vehicle_main import SimVehicle
 
     if not cfg.lockstep:
         raise ValueError("an in-memory flight runs in lockstep (cfg.lockstep = true)")
-    vcfg = config_from_mapping(vehicle_settings)
+    vcfg = config_from_dict(vehicle_settings)
     if not vcfg.lockstep.enabled:
         raise ValueError("an in-memory flight runs in lockstep (vehicle lockstep.enabled = true)")
     # Busy-polling a socket keeps a core hot for the other process; here there is no other process.

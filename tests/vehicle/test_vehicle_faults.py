@@ -10,7 +10,7 @@ import time
 import pytest
 
 from sim_bridge.airframe import Airframe
-from sim_bridge.config import AirframeConfig, MocapConfig, SimConfig, VehicleConfig, config_from_mapping
+from sim_bridge.config import AirframeConfig, MocapConfig, SimConfig, VehicleConfig, config_from_dict
 from sim_bridge.plant import Plant, PlantParams
 from sim_bridge.vehicle_sim import VehicleSim
 from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
@@ -37,12 +37,12 @@ from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehi
 )
 def test_bad_fault_options_name_the_key(data, key):
     with pytest.raises(ValueError) as err:
-        config_from_mapping(data)
+        config_from_dict(data)
     assert key in str(err.value)
 
 
 def test_fault_options_from_toml_mapping():
-    cfg = config_from_mapping({
+    cfg = config_from_dict({
         "mocap": {"dropouts": [[12.0, 0.5, "frozen"]], "occlusion_rate_hz": 2.0, "occlusion_mode": "silent",
                   "jumps": [[12.0, 0.0, 0.2, -0.1], [14.0, 1.0, 0.0, 0.0, 2.0, -90.0]]},
         "airframe": {"motor_efficiency": [0.8, 1.0], "inertia_kgm2": 1.5, "tuned_inertia_kgm2": 1.0},

@@ -11,7 +11,7 @@ import pytest
 from interfaces.frames import quat_from_euler
 from interfaces.mavlink import mavlink as M
 from interfaces.mavlink import mavutil
-from sim_bridge.config import VehicleConfig, config_from_mapping, load_config
+from sim_bridge.config import VehicleConfig, config_from_dict, load_config
 from sim_bridge.flavours import ARDUPILOT, PX4, flavour_by_name
 from sim_bridge.lockstep import LockstepSync
 from sim_bridge.params import ParamTable
@@ -178,7 +178,7 @@ highres_imu_hz = 50.0
 )
 def test_bad_config_names_the_key(data, key):
     with pytest.raises(ValueError) as err:
-        config_from_mapping(data)
+        config_from_dict(data)
     assert key in str(err.value)
 
 
