@@ -53,37 +53,45 @@ PHASE_OWNERS = ("assist", "law")
 
 @dataclass(frozen=True, slots=True)
 class AssistConfig:
-    """``[assist]``. ``enabled``: the augmentation of the module docstring (false = paper-exact). ``takeoff`` /
-    ``landing``: who flies those phases, ``"assist"`` (``TakeoffLaw``) or ``"law"`` (the law under test).
-    Take-off controller gains: ``kp_z_per_s2``, ``kd_z_per_s`` (vertical PD, default omega_n = 2 rad/s, zeta = 1),
-    ``kp_x_per_s2``, ``kd_x_per_s`` (along the line, omega_n = 1 rad/s, zeta = 0.8), ``tilt_max_deg``.
-    Hover settle before the mission: at the start point for at least ``settle_min_s`` [s], and the hover-thrust
-    estimate moved by less than ``settle_hover_tolerance`` (relative) over the last ``settle_window_s`` [s];
-    after ``settle_max_s`` [s] the mission starts anyway (an event says the estimate had not converged).
-    ``disturbance_observer``: estimate and cancel the along-line disturbance (``AlongLineDisturbance``, bandwidth
-    ``disturbance_bandwidth_rad_s``, estimate bounded by ``disturbance_max_m_s2``). ``attitude_alignment``: command
-    roll and pitch in the autopilot's attitude frame (``AttitudeAlignment``, time constant
-    ``attitude_alignment_tau_s``). ``rate_observer_hz``: a torque law's pitch rate is the rate it commanded plus
-    the measured tracking error low-passed at this frequency (``CommandedRateObserver``; 0 = the measured rate)."""
+    """``[assist]``: what makes the paper's laws fly a real quad (see the module docstring)."""
 
     enabled: bool = setting(True)
+    """The augmentation of the module docstring (false = paper-exact)."""
     takeoff: str = setting("assist", choices=PHASE_OWNERS)
+    """Who flies the takeoff: "assist" (``TakeoffLaw``) or "law" (the law under test)."""
     landing: str = setting("assist", choices=PHASE_OWNERS)
+    """Who flies the landing: "assist" or "law"."""
     kp_z_per_s2: float = setting(4.0, gt=0)
+    """Take-off controller, vertical P (default omega_n = 2 rad/s, zeta = 1)."""
     kd_z_per_s: float = setting(4.0, gt=0)
+    """Take-off controller, vertical D."""
     kp_x_per_s2: float = setting(1.0, gt=0)
+    """Take-off controller, along-line P (omega_n = 1 rad/s, zeta = 0.8)."""
     kd_x_per_s: float = setting(1.6, gt=0)
+    """Take-off controller, along-line D."""
     tilt_max_deg: float = setting(15.0, gt=0, le=45)
+    """Take-off controller tilt limit."""
     settle_min_s: float = setting(3.0, gt=0)
+    """Hover settle before the mission: at the start point for at least this long ..."""
     settle_window_s: float = setting(2.0, gt=0)
+    """... and the hover-thrust estimate moved by less than ``settle_hover_tolerance`` over this window."""
     settle_hover_tolerance: float = setting(0.005, gt=0)
+    """Relative change of the hover-thrust estimate that counts as settled."""
     settle_max_s: float = setting(20.0, gt=0)
+    """After this long the mission starts anyway (an event says the estimate had not converged)."""
     disturbance_observer: bool = setting(True)
+    """Estimate and cancel the along-line disturbance (``AlongLineDisturbance``)."""
     disturbance_bandwidth_rad_s: float = setting(1.2, gt=0)
+    """Bandwidth of the disturbance observer."""
     disturbance_max_m_s2: float = setting(1.0, gt=0)
+    """Bound of the disturbance estimate."""
     attitude_alignment: bool = setting(True)
+    """Command roll and pitch in the autopilot's attitude frame (``AttitudeAlignment``)."""
     attitude_alignment_tau_s: float = setting(0.2, gt=0)
+    """Time constant of the attitude alignment."""
     rate_observer_hz: float = setting(2.0, ge=0)
+    """A torque law's pitch rate is the rate it commanded plus the measured tracking error low-passed at this
+    frequency (``CommandedRateObserver``; 0 = the measured rate)."""
 
     def __post_init__(self) -> None:
         check(self)

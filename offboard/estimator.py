@@ -74,28 +74,28 @@ ATTITUDE_SOURCES = ("mavlink", "mocap")
 
 @dataclass(frozen=True, slots=True)
 class EstimatorConfig:
-    """Estimator options; see the module docstring for what the noise settings mean for the lag.
-
-    ``attitude_source``: ``"mavlink"`` (ATTITUDE pitch, pitchspeed) or ``"mocap"`` (quaternion pitch, filtered).
-    ``position_noise_m`` [m] and ``accel_noise_psd`` [m^2/s^3]: the position filter's R = sigma^2 and q.
-    ``angle_noise_rad`` [rad] and ``angle_accel_noise_psd`` [rad^2/s^3]: the same for the mocap-theta filter
-    (defaults give omega_n ~ 88 rad/s at 120 Hz: attitude moves faster than position).
-    ``initial_velocity_std_mps`` [m/s]: velocity uncertainty after a reset.
-    ``reset_gap_s`` [s]: a tracked sample after this long without one resets the filter.
-    ``latency_compensation``: predict forward to ``now_s`` in ``estimate``; at most ``max_latency_compensation_s``.
-    ``thetadot_cutoff_hz``: low-pass of the MAVLink pitch rate (module docstring; 0 = off).
-    """
+    """Estimator options; see the module docstring for what the noise settings mean for the lag."""
 
     attitude_source: str = setting("mavlink", choices=ATTITUDE_SOURCES)
+    """"mavlink" (ATTITUDE pitch, pitchspeed) or "mocap" (quaternion pitch, filtered)."""
     position_noise_m: float = setting(1e-3, gt=0)
+    """Position filter: measurement sigma (R = sigma^2)."""
     accel_noise_psd: float = setting(0.05, gt=0, unit="m²/s³")
+    """Position filter: acceleration noise spectral density q."""
     angle_noise_rad: float = setting(2e-3, gt=0)
+    """Mocap-theta filter: measurement sigma."""
     angle_accel_noise_psd: float = setting(2.0, gt=0, unit="rad²/s³")
+    """Mocap-theta filter: q (the defaults give omega_n ~ 88 rad/s at 120 Hz: attitude moves faster than position)."""
     initial_velocity_std_mps: float = setting(1.0, gt=0)
+    """Velocity uncertainty after a reset."""
     reset_gap_s: float = setting(0.5, gt=0)
+    """A tracked sample after this long without one resets the filter."""
     latency_compensation: bool = setting(False)
+    """Predict forward to the tick's time in ``estimate``."""
     max_latency_compensation_s: float = setting(0.05, gt=0)
+    """The longest such prediction."""
     thetadot_cutoff_hz: float = setting(10.0, ge=0, le=1000)
+    """Low-pass of the MAVLink pitch rate (module docstring; 0 = off)."""
 
     def __post_init__(self) -> None:
         check(self)

@@ -82,16 +82,23 @@ class Geofence:
     """Box in planar coordinates [m]: ``x`` along the flight line, ``y`` lateral (right of it), ``z`` altitude.
 
     The defaults contain the paper mission (x from -2 to 5 m at 1 m altitude) with ~1 m margins; set them to the
-    room. ``enabled = False`` turns the check off (e.g. a simulated vehicle with no room).
+    room; each ``_min_m`` must be below its ``_max_m``.
     """
 
     enabled: bool = setting(True)
+    """Check the box at all (false e.g. for a simulated vehicle with no room)."""
     x_min_m: float = setting(-3.5)
+    """Lower bound along the flight line."""
     x_max_m: float = setting(6.5)
+    """Upper bound along the flight line."""
     y_min_m: float = setting(-1.5)
+    """Lower bound across it (right of the line is positive)."""
     y_max_m: float = setting(1.5)
+    """Upper bound across it."""
     z_min_m: float = setting(-0.5)
+    """Lowest altitude."""
     z_max_m: float = setting(3.0)
+    """Highest altitude."""
 
     def __post_init__(self) -> None:
         check(self)
@@ -113,14 +120,19 @@ class Geofence:
 
 @dataclass(frozen=True, slots=True)
 class FailsafeConfig:
-    """Thresholds ([s], [deg]); see the module table. ``tilt_limit_deg`` is the *measured* tilt that aborts, above
-    the setpoint limit ``attitude.tilt_max_deg``."""
+    """Failsafe thresholds; the module table (``offboard.failsafe``) lists every failsafe and its action."""
 
     mocap_timeout_s: float = setting(0.2, gt=0)
+    """mocap_stale: no tracked, valid pose for longer than this (or none yet) -> LAND."""
     attitude_timeout_s: float = setting(0.2, gt=0)
+    """attitude_stale: no ATTITUDE for longer than this -> LAND."""
     heartbeat_timeout_s: float = setting(1.5, gt=0)
+    """heartbeat_lost: no vehicle HEARTBEAT for longer than this -> LAND."""
     tilt_limit_deg: float = setting(60.0, gt=0, lt=90)
+    """tilt: the *measured* tilt acos(cos roll cos pitch) above this -> LAND; above the setpoint limit
+    ``attitude.tilt_max_deg``."""
     thrust_saturation_timeout_s: float = setting(1.0, gt=0)
+    """thrust_saturated: thrust clamped continuously for longer than this -> LAND."""
     geofence: Geofence = field(default_factory=Geofence)
     fallback_thrust_ratio: float = setting(0.9, gt=0, lt=1)
     """Fallback descent thrust as a fraction of hover thrust (open loop: ~0.1 g downward on a linear thrust map)."""

@@ -143,29 +143,30 @@ class FlightInputs:
 
 @dataclass(frozen=True, slots=True)
 class FsmConfig:
-    """Sequence timings [s]. ``None`` disables a timeout.
-
-    ``min_idle_stream_s``: idle streaming before arming (PX4 refuses OFFBOARD without >= 1 s of setpoints).
-    ``wait_inputs_timeout_s``: give up waiting for inputs (ABORTED). ``arm_timeout_s``, ``offboard_timeout_s``:
-    command not confirmed (ABORTED / DISARM). ``takeoff_timeout_s``: not at the mission start (LAND).
-    ``land_timeout_s``: not landed (FAILSAFE_LAND). ``spool_down_s``: thrust ramp to 0 after touchdown;
-    ``landed_wait_s``: after the ramp, how long to wait for the autopilot's landed report before disarming anyway.
-    ``disarm_timeout_s``: disarm not confirmed (DONE, with a warning reason: the vehicle's own auto-disarm then
-    takes over). ``failsafe_land_timeout_s``: the autopilot's LAND not finished (DONE: it keeps control).
-    ``stop_timeout_s``: STOPPING's command not answered (DONE).
-    """
+    """Sequence timings [s] (``[sequence]``); an absent optional timeout is disabled."""
 
     min_idle_stream_s: float = setting(1.0, ge=1.0)
+    """Idle streaming before arming (PX4 refuses OFFBOARD without >= 1 s of setpoints)."""
     wait_inputs_timeout_s: float | None = setting(30.0, gt=0)
+    """Give up waiting for inputs (ABORTED)."""
     arm_timeout_s: float | None = setting(5.0, gt=0)
+    """Arm command not confirmed (ABORTED)."""
     offboard_timeout_s: float | None = setting(5.0, gt=0)
+    """Offboard mode not confirmed (DISARM)."""
     takeoff_timeout_s: float | None = setting(60.0, gt=0)
+    """Not at the mission start (LAND)."""
     land_timeout_s: float | None = setting(60.0, gt=0)
+    """Not landed (FAILSAFE_LAND)."""
     spool_down_s: float = setting(1.0, gt=0)
+    """Thrust ramp to 0 after touchdown."""
     landed_wait_s: float = setting(3.0, gt=0)
+    """After the ramp, how long to wait for the autopilot's landed report before disarming anyway."""
     disarm_timeout_s: float | None = setting(10.0, gt=0)
+    """Disarm not confirmed (DONE, with a warning reason: the vehicle's own auto-disarm then takes over)."""
     failsafe_land_timeout_s: float | None = setting(60.0, gt=0)
+    """The autopilot's LAND not finished (DONE: it keeps control)."""
     stop_timeout_s: float = setting(3.0, gt=0)
+    """STOPPING's command not answered (DONE)."""
 
     def __post_init__(self) -> None:
         v = self.min_idle_stream_s

@@ -26,18 +26,21 @@ from offboard.setpoint import AttitudeSetpoint
 
 @dataclass(frozen=True, slots=True)
 class LandingConfig:
-    """``[landing]``: touchdown is ``touchdown_height_m`` [m] above the ground reference or less, at a vertical
-    speed under ``touchdown_speed_mps`` [m/s], for ``touchdown_hold_s`` [s]. ``below_ground_m`` [m]: the land
-    profile aims this far under the ground so the law keeps pushing down until touchdown. ``force_disarm_on_ground``:
-    in DISARM, after ``force_disarm_after_s`` [s] still armed while the mocap shows the vehicle resting on the ground
-    (height and speed as for touchdown), send a forced disarm (21196); off = leave it to the autopilot."""
+    """``[landing]``: when the vehicle counts as landed, and what happens if it stays armed."""
 
     touchdown_height_m: float = setting(0.05, gt=0)
+    """Touchdown: at most this high above the ground reference ..."""
     touchdown_speed_mps: float = setting(0.15, gt=0)
+    """... at a vertical speed under this ..."""
     touchdown_hold_s: float = setting(0.3, gt=0)
+    """... for this long."""
     below_ground_m: float = setting(0.3, gt=0)
+    """The land profile aims this far under the ground so the law keeps pushing down until touchdown."""
     force_disarm_on_ground: bool = setting(True)
+    """In DISARM, still armed after ``force_disarm_after_s`` while the mocap shows the vehicle resting on the ground
+    (height and speed as for touchdown): send a forced disarm (21196); false = leave it to the autopilot."""
     force_disarm_after_s: float = setting(6.0, gt=0)
+    """How long DISARM waits before the forced disarm."""
 
     def __post_init__(self) -> None:
         check(self)

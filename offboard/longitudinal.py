@@ -42,11 +42,14 @@ from interfaces.frames import Quat, quat_from_euler
 
 @dataclass(frozen=True, slots=True)
 class LateralGains:
-    """Lateral PD: ``kp_rad_per_m`` [rad/m], ``kd_rad_per_mps`` [rad/(m/s)], ``roll_max_deg`` [deg] in (0, 45]."""
+    """Lateral PD (``[lateral]``): holds the vehicle on the flight line with roll."""
 
     kp_rad_per_m: float = setting(0.1, ge=0)
+    """Roll per metre of lateral offset."""
     kd_rad_per_mps: float = setting(0.14, ge=0)
+    """Roll per m/s of lateral speed."""
     roll_max_deg: float = setting(10.0, gt=0, le=45)
+    """Roll setpoint limit."""
 
     def __post_init__(self) -> None:
         check(self)

@@ -391,24 +391,28 @@ def land_profile(start: tuple[float, float], descent_speed_mps: float = 0.3, z_g
 # ------------------------------------------------------------------------------------------------- config
 @dataclass(frozen=True, slots=True)
 class MissionConfig:
-    """The ``[mission]`` section: which mission, and the takeoff/land profiles.
-
-    ``kind``: ``"paper"``, ``"setpoints"`` (``setpoints`` list or a CSV ``file``) or ``"trajectory"`` (CSV
-    ``file``). ``duration_s`` / ``start_x_m`` / ``start_z_m``: overrides (``None`` = from the mission).
-    ``takeoff_speed_mps``, ``land_speed_mps`` [m/s], ``ramp_s`` [s]: profile speeds and ramps;
-    ``takeoff_tolerance_m`` [m]: how close to the mission start counts as arrived.
-    """
+    """The ``[mission]`` section: which mission, and the takeoff/land profiles."""
 
     kind: str = setting("paper", choices=MISSION_KINDS)
+    """"paper", "setpoints" (``setpoints`` rows or a CSV ``file``) or "trajectory" (CSV ``file``)."""
     file: str = ""
+    """A t,x,z CSV (setpoints or trajectory), relative to the current directory."""
     setpoints: tuple[tuple[float, float, float], ...] = ()
+    """[t, x, z] rows (s, m, m) for kind = "setpoints"."""
     duration_s: float | None = None
+    """Mission length override (absent = from the mission)."""
     start_x_m: float | None = setting(None)
+    """Start point override, with ``start_z_m`` (absent = from the mission)."""
     start_z_m: float | None = setting(None)
+    """Start altitude override, with ``start_x_m``."""
     takeoff_speed_mps: float = setting(0.5, gt=0)
+    """Climb speed of the takeoff profile."""
     land_speed_mps: float = setting(0.3, gt=0)
+    """Descent speed of the land profile."""
     ramp_s: float = setting(1.0, gt=0)
+    """Ramp time of the takeoff and land profiles."""
     takeoff_tolerance_m: float = setting(0.05, gt=0)
+    """How close to the mission start counts as arrived."""
 
     def __post_init__(self) -> None:
         check(self)
