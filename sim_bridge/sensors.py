@@ -37,6 +37,7 @@ class SensorParams:
     telemetry_latency_s: float = setting(0.0, ge=0, le=1)
     """Age of the attitude/position telemetry content [s]."""
     seed: int = setting(0)
+    """Seeds the sensor noise."""
 
     def __post_init__(self) -> None:
         check(self)
@@ -96,10 +97,15 @@ class DelayLine:
 @dataclass(frozen=True, slots=True)
 class BatteryParams:
     cells: int = setting(4, ge=1, le=14)
+    """Cells in series."""
     capacity_mah: float = setting(5000.0, gt=0)
+    """Pack capacity."""
     cell_full_v: float = setting(4.2, ge=0)
+    """Open-circuit voltage of a full cell."""
     cell_empty_v: float = setting(3.5, ge=0)
+    """Open-circuit voltage of an empty cell (below ``cell_full_v``)."""
     internal_resistance_ohm: float = setting(0.02, ge=0)
+    """Internal resistance of the pack (the voltage sags by it times the current)."""
     idle_current_a: float = setting(0.5, ge=0)
     """Current drawn disarmed and at zero thrust [A]."""
     hover_current_a: float = setting(10.0, ge=0)
@@ -107,6 +113,7 @@ class BatteryParams:
     critical_pct: float = setting(10.0, ge=0, le=100)
     """Below this remaining charge [%] arming is refused and SYS_STATUS reports critical."""
     initial_pct: float = setting(100.0, ge=0, le=100)
+    """Charge at start."""
     thrust_follows_voltage: bool = setting(False)
     """Motor thrust at a given command scales with (V / V_ref)^2 (a brushless motor's speed goes with the voltage,
     its thrust with the speed squared), V_ref = the full pack at hover current, so a full pack hovers as before and
