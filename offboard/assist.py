@@ -46,67 +46,55 @@ from collections import deque
 from dataclasses import dataclass
 
 from controllers.types import Command, PlanarState, Reference
+from interfaces.config_schema import check, setting
 
 PHASE_OWNERS = ("assist", "law")
 
 
-def _positive(name: str, v) -> None:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-
-
 @dataclass(frozen=True, slots=True)
 class AssistConfig:
-    """``[assist]``. ``enabled``: the augmentation of the module docstring (false = paper-exact). ``takeoff`` /
-    ``landing``: who flies those phases, ``"assist"`` (``TakeoffLaw``) or ``"law"`` (the law under test).
-    Take-off controller gains: ``kp_z_per_s2``, ``kd_z_per_s`` (vertical PD, default omega_n = 2 rad/s, zeta = 1),
-    ``kp_x_per_s2``, ``kd_x_per_s`` (along the line, omega_n = 1 rad/s, zeta = 0.8), ``tilt_max_deg``.
-    Hover settle before the mission: at the start point for at least ``settle_min_s`` [s], and the hover-thrust
-    estimate moved by less than ``settle_hover_tolerance`` (relative) over the last ``settle_window_s`` [s];
-    after ``settle_max_s`` [s] the mission starts anyway (an event says the estimate had not converged).
-    ``disturbance_observer``: estimate and cancel the along-line disturbance (``AlongLineDisturbance``, bandwidth
-    ``disturbance_bandwidth_rad_s``, estimate bounded by ``disturbance_max_m_s2``). ``attitude_alignment``: command
-    roll and pitch in the autopilot's attitude frame (``AttitudeAlignment``, time constant
-    ``attitude_alignment_tau_s``). ``rate_observer_hz``: a torque law's pitch rate is the rate it commanded plus
-    the measured tracking error low-passed at this frequency (``CommandedRateObserver``; 0 = the measured rate)."""
+    """``[assist]``: what makes the paper's laws fly a real quad (see the module docstring)."""
 
-    enabled: bool = True
-    takeoff: str = "assist"
-    landing: str = "assist"
-    kp_z_per_s2: float = 4.0
-    kd_z_per_s: float = 4.0
-    kp_x_per_s2: float = 1.0
-    kd_x_per_s: float = 1.6
-    tilt_max_deg: float = 15.0
-    settle_min_s: float = 3.0
-    settle_window_s: float = 2.0
-    settle_hover_tolerance: float = 0.005
-    settle_max_s: float = 20.0
-    disturbance_observer: bool = True
-    disturbance_bandwidth_rad_s: float = 1.2
-    disturbance_max_m_s2: float = 1.0
-    attitude_alignment: bool = True
-    attitude_alignment_tau_s: float = 0.2
-    rate_observer_hz: float = 2.0
+    enabled: bool = setting(True)
+    """The augmentation of the module docstring (false = paper-exact)."""
+    takeoff: str = setting("assist", choices=PHASE_OWNERS)
+    """Who flies the takeoff: "assist" (``TakeoffLaw``) or "law" (the law under test)."""
+    landing: str = setting("assist", choices=PHASE_OWNERS)
+    """Who flies the landing: "assist" or "law"."""
+    kp_z_per_s2: float = setting(4.0, gt=0)
+    """Take-off controller, vertical P (default omega_n = 2 rad/s, zeta = 1)."""
+    kd_z_per_s: float = setting(4.0, gt=0)
+    """Take-off controller, vertical D."""
+    kp_x_per_s2: float = setting(1.0, gt=0)
+    """Take-off controller, along-line P (omega_n = 1 rad/s, zeta = 0.8)."""
+    kd_x_per_s: float = setting(1.6, gt=0)
+    """Take-off controller, along-line D."""
+    tilt_max_deg: float = setting(15.0, gt=0, le=45)
+    """Take-off controller tilt limit."""
+    settle_min_s: float = setting(3.0, gt=0)
+    """Hover settle before the mission: at the start point for at least this long ..."""
+    settle_window_s: float = setting(2.0, gt=0)
+    """... and the hover-thrust estimate moved by less than ``settle_hover_tolerance`` over this window."""
+    settle_hover_tolerance: float = setting(0.005, gt=0)
+    """Relative change of the hover-thrust estimate that counts as settled."""
+    settle_max_s: float = setting(20.0, gt=0)
+    """After this long the mission starts anyway (an event says the estimate had not converged)."""
+    disturbance_observer: bool = setting(True)
+    """Estimate and cancel the along-line disturbance (``AlongLineDisturbance``)."""
+    disturbance_bandwidth_rad_s: float = setting(1.2, gt=0)
+    """Bandwidth of the disturbance observer."""
+    disturbance_max_m_s2: float = setting(1.0, gt=0)
+    """Bound of the disturbance estimate."""
+    attitude_alignment: bool = setting(True)
+    """Command roll and pitch in the autopilot's attitude frame (``AttitudeAlignment``)."""
+    attitude_alignment_tau_s: float = setting(0.2, gt=0)
+    """Time constant of the attitude alignment."""
+    rate_observer_hz: float = setting(2.0, ge=0)
+    """A torque law's pitch rate is the rate it commanded plus the measured tracking error low-passed at this
+    frequency (``CommandedRateObserver``; 0 = the measured rate)."""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"enabled must be true or false, got {self.enabled!r}")
-        for name in ("takeoff", "landing"):
-            if getattr(self, name) not in PHASE_OWNERS:
-                raise ValueError(f"{name} must be one of {PHASE_OWNERS}, got {getattr(self, name)!r}")
-        for name in ("disturbance_observer", "attitude_alignment"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        for name in ("kp_z_per_s2", "kd_z_per_s", "kp_x_per_s2", "kd_x_per_s", "settle_min_s", "settle_window_s",
-                     "settle_hover_tolerance", "settle_max_s", "disturbance_bandwidth_rad_s",
-                     "disturbance_max_m_s2", "attitude_alignment_tau_s"):
-            _positive(name, getattr(self, name))
-        _positive("tilt_max_deg", self.tilt_max_deg)
-        if self.rate_observer_hz != 0:
-            _positive("rate_observer_hz", self.rate_observer_hz)
-        if self.tilt_max_deg > 45:
-            raise ValueError(f"tilt_max_deg must be <= 45, got {self.tilt_max_deg!r}")
+        check(self)
         if self.settle_max_s < self.settle_min_s:
             raise ValueError(f"settle_max_s must be >= settle_min_s, got {self.settle_max_s} < {self.settle_min_s}")
 

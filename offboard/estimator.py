@@ -66,57 +66,39 @@ import math
 from dataclasses import dataclass
 
 from controllers.types import PlanarState
+from interfaces.config_schema import check, setting
 from interfaces.frames import euler_from_quat, planar_from_ned
 
 ATTITUDE_SOURCES = ("mavlink", "mocap")
 
 
-def _require(ok: bool, name: str, message: str, value) -> None:
-    if not ok:
-        raise ValueError(f"{name} {message}, got {value!r}")
-
-
-def _positive(name: str, value) -> None:
-    ok = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value) and value > 0
-    _require(ok, name, "must be a finite number > 0", value)
-
-
 @dataclass(frozen=True, slots=True)
 class EstimatorConfig:
-    """Estimator options; see the module docstring for what the noise settings mean for the lag.
+    """Estimator options; see the module docstring for what the noise settings mean for the lag."""
 
-    ``attitude_source``: ``"mavlink"`` (ATTITUDE pitch, pitchspeed) or ``"mocap"`` (quaternion pitch, filtered).
-    ``position_noise_m`` [m] and ``accel_noise_psd`` [m^2/s^3]: the position filter's R = sigma^2 and q.
-    ``angle_noise_rad`` [rad] and ``angle_accel_noise_psd`` [rad^2/s^3]: the same for the mocap-theta filter
-    (defaults give omega_n ~ 88 rad/s at 120 Hz: attitude moves faster than position).
-    ``initial_velocity_std_mps`` [m/s]: velocity uncertainty after a reset.
-    ``reset_gap_s`` [s]: a tracked sample after this long without one resets the filter.
-    ``latency_compensation``: predict forward to ``now_s`` in ``estimate``; at most ``max_latency_compensation_s``.
-    ``thetadot_cutoff_hz``: low-pass of the MAVLink pitch rate (module docstring; 0 = off).
-    """
-
-    attitude_source: str = "mavlink"
-    position_noise_m: float = 1e-3
-    accel_noise_psd: float = 0.05
-    angle_noise_rad: float = 2e-3
-    angle_accel_noise_psd: float = 2.0
-    initial_velocity_std_mps: float = 1.0
-    reset_gap_s: float = 0.5
-    latency_compensation: bool = False
-    max_latency_compensation_s: float = 0.05
-    thetadot_cutoff_hz: float = 10.0
+    attitude_source: str = setting("mavlink", choices=ATTITUDE_SOURCES)
+    """"mavlink" (ATTITUDE pitch, pitchspeed) or "mocap" (quaternion pitch, filtered)."""
+    position_noise_m: float = setting(1e-3, gt=0)
+    """Position filter: measurement sigma (R = sigma^2)."""
+    accel_noise_psd: float = setting(0.05, gt=0, unit="m²/s³")
+    """Position filter: acceleration noise spectral density q."""
+    angle_noise_rad: float = setting(2e-3, gt=0)
+    """Mocap-theta filter: measurement sigma."""
+    angle_accel_noise_psd: float = setting(2.0, gt=0, unit="rad²/s³")
+    """Mocap-theta filter: q (the defaults give omega_n ~ 88 rad/s at 120 Hz: attitude moves faster than position)."""
+    initial_velocity_std_mps: float = setting(1.0, gt=0)
+    """Velocity uncertainty after a reset."""
+    reset_gap_s: float = setting(0.5, gt=0)
+    """A tracked sample after this long without one resets the filter."""
+    latency_compensation: bool = setting(False)
+    """Predict forward to the tick's time in ``estimate``."""
+    max_latency_compensation_s: float = setting(0.05, gt=0)
+    """The longest such prediction."""
+    thetadot_cutoff_hz: float = setting(10.0, ge=0, le=1000)
+    """Low-pass of the MAVLink pitch rate (module docstring; 0 = off)."""
 
     def __post_init__(self) -> None:
-        _require(self.attitude_source in ATTITUDE_SOURCES, "attitude_source", f"must be one of {ATTITUDE_SOURCES}",
-                 self.attitude_source)
-        for name in ("position_noise_m", "accel_noise_psd", "angle_noise_rad", "angle_accel_noise_psd",
-                     "initial_velocity_std_mps", "reset_gap_s", "max_latency_compensation_s"):
-            _positive(name, getattr(self, name))
-        _require(isinstance(self.latency_compensation, bool), "latency_compensation", "must be a bool",
-                 self.latency_compensation)
-        c = self.thetadot_cutoff_hz
-        _require(not isinstance(c, bool) and isinstance(c, int | float) and math.isfinite(c) and 0 <= c <= 1000,
-                 "thetadot_cutoff_hz", "must be a number in [0, 1000] (0 = off)", c)
+        check(self)
 
 
 class ConstantVelocityKalman:
