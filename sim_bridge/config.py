@@ -455,6 +455,10 @@ class SimConfig:
     stream rates from this config, same system id. In lockstep the silent time passes in sim time without syncs."""
     reboot_duration_s: float = 2.0
     """How long the rebooting autopilot is silent [s] of sim time."""
+    gps_location: tuple[float, ...] | None = None
+    """(lat [deg], lon [deg], alt AMSL [m]): the vehicle has a GPS with a 3D fix there, as PX4's SIH SITL has (the
+    setup MAVSDK-Python's examples are written for): the global origin and home are set at boot, SYS_STATUS reports
+    the GPS (``sim_bridge.health``, ``sim_bridge.home``). Absent (the default) = indoors under mocap, no GPS."""
 
     def __post_init__(self) -> None:
         if self.reboot_at_s is not None:
@@ -472,6 +476,12 @@ class SimConfig:
                 raise ValueError(f"initial_state z must be >= 0 (the ground is z = 0), got {s[2]!r}")
         if not isinstance(self.start_in_offboard, bool):
             raise ValueError(f"start_in_offboard must be true or false, got {self.start_in_offboard!r}")
+        g = self.gps_location
+        if g is not None and not (
+            len(g) == 3 and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in g)
+            and abs(g[0]) <= 90 and abs(g[1]) <= 180
+        ):
+            raise ValueError(f"gps_location must be (lat deg, lon deg, alt m) on the earth, got {g!r}")
 
 
 @dataclass(frozen=True, slots=True)

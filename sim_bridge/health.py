@@ -41,6 +41,7 @@ _CORE = (
 _PX4 = _CORE | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
 _BATTERY = M.MAV_SYS_STATUS_SENSOR_BATTERY
 _PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
+_GPS = M.MAV_SYS_STATUS_SENSOR_GPS
 _FENCE = M.MAV_SYS_STATUS_GEOFENCE
 _AP_FENCE_TYPES = 0b011  # FENCE_TYPE bits: max altitude (1), circle (2); a polygon (4) needs uploaded points
 
@@ -50,18 +51,23 @@ def can_arm(autopilot, t: float) -> bool:
     return autopilot.mode.armable and autopilot.arming_problem(t) is None
 
 
-def sys_status_bits(flavour: str, autopilot, params, t: float) -> tuple[int, int, int]:
-    """(present, enabled, health) of SYS_STATUS for the flavour at sim time ``t`` [s]."""
+def sys_status_bits(flavour: str, autopilot, params, t: float, gps: bool = False) -> tuple[int, int, int]:
+    """(present, enabled, health) of SYS_STATUS for the flavour at sim time ``t`` [s]; ``gps``: the vehicle has a GPS
+    with a 3D fix (``[sim] gps_location``), present, enabled and healthy on both (PX4 ``SYS_STATUS.hpp`` from the
+    health report's gps component; ArduPilot ``GCS::update_sensor_status_flags``: present with a GPS configured,
+    healthy with a 3D fix). MAVSDK's ``is_global_position_ok`` is this bit."""
     battery_ok = not autopilot.battery_critical
+    core = _CORE | _GPS if gps else _CORE
     if flavour == "px4":
-        present = enabled = _PX4
-        health = _PX4 if battery_ok else _PX4 & ~_BATTERY
+        px4 = _PX4 | _GPS if gps else _PX4
+        present = enabled = px4
+        health = px4 if battery_ok else px4 & ~_BATTERY
         if can_arm(autopilot, t):
             health |= _PREARM
         return present, enabled, health
-    present = _CORE | _PREARM
-    enabled = _CORE
-    health = _CORE if battery_ok else _CORE & ~_BATTERY
+    present = core | _PREARM
+    enabled = core
+    health = core if battery_ok else core & ~_BATTERY
     if int(params.get("ARMING_CHECK")) != 0:
         enabled |= _PREARM
         if autopilot.armed or can_arm(autopilot, t):

@@ -25,11 +25,21 @@ _R_EARTH_M = 6_378_137.0
 
 
 class HomeState:
-    def __init__(self) -> None:
+    def __init__(self, gps_location: tuple[float, float, float] | None = None,
+                 boot_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        """``gps_location`` (``[sim] gps_location``): a GPS fix from boot, so the origin and home are set at once at
+        the boot position ``boot_ned`` (PX4 EKF2 takes the origin from the first good GPS fix,
+        ``src/modules/ekf2/EKF/gps_control.cpp``; Commander then sets home, ``HomePosition.cpp``)."""
         self.origin: tuple[float, float, float] | None = None
         """(lat [deg], lon [deg], alt AMSL [m])."""
         self.home: tuple[float, float, float, float, float, float] | None = None
         """(lat [deg], lon [deg], alt [m], north, east, down [m])."""
+        if gps_location is not None:
+            lat, lon, alt = gps_location
+            n, e, d = boot_ned
+            self.set_origin(lat - math.degrees(n / _R_EARTH_M),
+                            lon - math.degrees(e / (_R_EARTH_M * math.cos(math.radians(lat)))), alt + d)
+            self.update(n, e, d, armed=False)
 
     def set_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> bool:
         """A SET_GPS_GLOBAL_ORIGIN; ``False`` (ignored) if one is already set or the values are not a location."""

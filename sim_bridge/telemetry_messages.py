@@ -158,7 +158,8 @@ class TelemetryMessages:
     def sys_status(self):
         v = self._v
         b = v.sim.battery
-        present, enabled, health = sys_status_bits(v.flavour.name, v.autopilot, v.params, v.sim.t)
+        present, enabled, health = sys_status_bits(v.flavour.name, v.autopilot, v.params, v.sim.t,
+                                                  gps=v.cfg.sim.gps_location is not None)
         return self._enc.sys_status_encode(
             present,
             enabled,
@@ -182,7 +183,10 @@ class TelemetryMessages:
         v = self._v
         return self._enc.autopilot_version_encode(
             v.flavour.capabilities,
-            0x01000000 if v.flavour.name == "px4" else 0x04050000,
+            # flight_sw_version: major.minor.patch.type as each encodes its release tag, type 255 = release /
+            # official (PX4 ``src/lib/version/version.c`` ``version_tag_to_number``; ArduPilot ``GCS_Common.cpp``
+            # ``send_autopilot_version``): v1.16.0 and ArduCopter 4.6.0, the versions this emulation follows
+            0x011000FF if v.flavour.name == "px4" else 0x040600FF,
             0,
             0,
             0,

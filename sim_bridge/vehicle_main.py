@@ -35,6 +35,7 @@ import math
 import threading
 import time
 
+from interfaces.frames import ned_from_planar
 from interfaces.mavlink import mavlink
 from interfaces.zenoh_session import open_session, wait_for_subscribers
 from sim_bridge.config import VehicleConfig
@@ -176,7 +177,8 @@ class SimVehicle:
         """Stream rates, lockstep state and home as at boot (the flavour's defaults, nothing asked, no answer seen, no
         global origin)."""
         cfg = self.cfg
-        self.home = HomeState()
+        view = self.sim.telemetry_view()  # a GPS fix from boot sets origin and home here (sim_bridge.home)
+        self.home = HomeState(cfg.sim.gps_location, ned_from_planar(view.x, 0.0, view.z, self.sim.psi_line))
         self.streams = StreamControl(
             cfg, self.sim.params, min_interval_ns=max(self.sim.dt_ns, 1_000_000 if self.lockstep else 0),
             lockstep=self.lockstep, on_text=lambda sev, text: self.autopilot.events.append((sev, text)),

@@ -1,0 +1,37 @@
+# MAVSDK-Python examples/telemetry_is_armed_is_in_air.py, vendored verbatim from mavlink/MAVSDK-Python at commit 4fab80e453072b8404313ebccb41c5fc04942aa5
+# (git blob ce313877e25fd7a7a304ff4a81a8ea4f56c7c548). Copyright (c) 2020, MAVSDK Development Team; BSD 3-Clause License, see LICENSE.txt here.
+# Run only through tests/clients/grpc_examples.py, which checks the blob id of the text below the marker and
+# substitutes the connection URL (its one change).
+# ---- upstream file below, byte for byte ----
+#!/usr/bin/env python3
+
+import asyncio
+from mavsdk import System
+
+
+async def run():
+    drone = System()
+    await drone.connect(system_address="udpin://0.0.0.0:14540")
+
+    tasks = []
+    tasks.append(asyncio.create_task(print_is_armed(drone)))
+    tasks.append(asyncio.create_task(print_is_in_air(drone)))
+
+    # Keep the program running indefinitely
+    exit_event = asyncio.Event()
+    await exit_event.wait()
+
+
+async def print_is_armed(drone):
+    async for is_armed in drone.telemetry.armed():
+        print("Is_armed:", is_armed)
+
+
+async def print_is_in_air(drone):
+    async for is_in_air in drone.telemetry.in_air():
+        print("Is_in_air:", is_in_air)
+
+
+if __name__ == "__main__":
+    # Start the main function
+    asyncio.run(run())

@@ -1,0 +1,152 @@
+"""MAVSDK-Python's own example files, literally, against the PX4 flavour through the real ``mavsdk_server``.
+
+The files (tests/clients/mavsdk_python_examples/, upstream commit and blob in each header) run as their own
+processes on pip ``mavsdk-grpc`` (``grpc_examples.py``); only the connection URL is substituted. What real PX4 does
+with each, and so the vehicle:
+
+- Indoors (no GPS, the vehicle's default) the flight examples wait forever at "Waiting for drone to have a global
+  position estimate...": MAVSDK's ``is_global_position_ok`` is SYS_STATUS's GPS bit (``telemetry_impl.cpp``
+  ``process_sys_status``), which PX4 sets only from a GPS in its health report
+  (``src/modules/mavlink/streams/SYS_STATUS.hpp``), origin or not.
+- With a GPS (``[sim] gps_location``, as the SIH SITL the examples are written for): origin and home at boot
+  (``src/modules/ekf2/EKF/gps_control.cpp``, ``src/modules/commander/HomePosition.cpp``), the health wait passes,
+  ``offboard_attitude.py`` arms in Hold, starts OFFBOARD on its one setpoint (``HealthAndArmingChecks/checks/
+  offboardCheck.cpp``), climbs, stops (-> Hold, MAVSDK ``offboard_impl.cpp``) and lands (``action.land()`` ->
+  NAV_LAND).
+- ``takeoff_and_land.py``: real PX4 with a GPS takes off to MIS_TAKEOFF_ALT; the vehicle has no takeoff mode and
+  refuses NAV_TAKEOFF (a deliberate departure, docs/readme/31-clients.md), so the example dies at its
+  ``action.takeoff()`` with MAVSDK's ActionError. Pinned here so that a takeoff mode would show.
+- ``all_params.py`` lists the parameter table, ``firmware_version.py`` the AUTOPILOT_VERSION (PX4 v1.16.0 release:
+  ``src/lib/version/version.c``), ``telemetry.py`` battery, in-air and global position (with a GPS).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import pytest
+
+from tests.clients.grpc_example_runner import MARKER, UPSTREAM_URL, git_blob_id, header_blob_id, upstream_text
+from tests.clients.grpc_examples import EXAMPLES_DIR, ExampleProcess, mavsdk_server_missing
+from tests.clients.vehicle_observer import Altitudes
+from tests.vehicle.helpers import start_vehicle, vehicle_config
+
+_MISSING = mavsdk_server_missing()
+needs_server = pytest.mark.skipif(_MISSING is not None, reason=f"literal MAVSDK-Python examples: {_MISSING}")
+
+GPS = {"sim": {"gps_location": (47.397742, 8.545594, 488.0)}}  # the SIH SITL's default location
+
+
+class Run:
+    """A vehicle (in-process, real UDP) and one example against it."""
+
+    def __init__(self, example: str, autopilot: str = "px4", **sections) -> None:
+        cfg, port = vehicle_config(autopilot, lockstep=False, **sections)
+        self.vehicle = start_vehicle(cfg)
+        self.obs = Altitudes(self.vehicle)
+        self.example = ExampleProcess(example, f"udpin://127.0.0.1:{port}")
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.example.close()
+        self.obs.close()
+        self.vehicle.stop()
+        self.vehicle.close()
+
+    def printed(self) -> list[str]:
+        """What the example printed itself (without mavsdk_server's log lines)."""
+        return [line for line in self.example.printed() if not line.startswith("INFO:mavsdk_server")]
+
+
+def _transitions(caplog) -> list[str]:
+    """The vehicle's log of its mode changes ("mode HOLD -> OFFBOARD", ``sim_bridge.autopilot``)."""
+    return [r.getMessage() for r in caplog.records if r.getMessage().startswith("mode ")]
+
+
+def test_vendored_examples_are_the_upstream_text():
+    files = sorted(EXAMPLES_DIR.glob("*.py"))
+    assert len(files) >= 5
+    for path in files:
+        body = upstream_text(str(path))
+        assert git_blob_id(body) == header_blob_id(str(path)), path.name
+        assert body.count(UPSTREAM_URL) == 1, path.name
+        assert path.read_text().count(MARKER) == 1
+
+
+@needs_server
+def test_offboard_attitude_flies_on_px4_with_a_gps(caplog):
+    caplog.set_level(logging.INFO, logger="sim_bridge.vehicle")
+    with Run("offboard_attitude", **GPS) as run:
+        rc = run.example.wait(60.0)
+        stats = run.vehicle.stats()
+    assert rc == 0, run.example.printed()
+    assert run.printed() == [
+        "Waiting for drone to connect...", "-- Connected to drone!",
+        "Waiting for drone to have a global position estimate...", "-- Global position estimate OK",
+        "-- Arming", "-- Setting initial setpoint", "-- Starting offboard", "-- Go up at 70% thrust",
+        "-- Roll 30 at 60% thrust", "-- Roll -30 at 60% thrust", "-- Hover at 60% thrust", "-- Stopping offboard",
+    ]
+    assert _transitions(caplog) == ["mode HOLD -> OFFBOARD", "mode OFFBOARD -> HOLD", "mode HOLD -> LAND"]
+    assert max(run.obs.z) > 1.0  # 70 % then 60 % thrust against a 0.49 hover
+    counters = stats["autopilot_counters"]
+    assert counters["setpoints_accepted"] > 100  # MAVSDK's 20 Hz stream for ~8 s
+    assert counters["roll_yaw_ignored"] > 0  # the example rolls +-30 deg; the PVTOL flies pitch only
+    assert counters["mode_rejected"] == counters["arm_denied"] == 0
+
+
+@needs_server
+def test_offboard_attitude_waits_for_a_global_position_indoors():
+    with Run("offboard_attitude") as run:
+        assert run.example.wait_for("Waiting for drone to have a global position estimate...", 30.0), run.printed()
+        assert not run.example.wait_for("-- Global position estimate OK", 4.0)
+        assert not run.vehicle.stats()["armed"]
+        assert run.example.interrupt() != 0  # Ctrl-C ends it
+    assert run.obs.modes == ["HOLD"]
+
+
+@needs_server
+def test_takeoff_and_land_dies_at_the_refused_takeoff(caplog):
+    caplog.set_level(logging.INFO, logger="sim_bridge.vehicle")
+    with Run("takeoff_and_land", **GPS) as run:
+        rc = run.example.wait(60.0)
+        armed = run.vehicle.stats()["armed"]
+    out = run.printed()
+    assert rc == 1
+    assert "-- Arming" in out and "-- Taking off" in out and "-- Landing" not in out, out
+    assert any("ActionError: COMMAND_DENIED" in line and "origin: takeoff()" in line for line in out), out
+    assert armed and _transitions(caplog) == [] and max(run.obs.z) < 0.05
+
+
+@needs_server
+def test_all_params_lists_the_parameter_table():
+    with Run("all_params") as run:
+        rc = run.example.wait(60.0)
+        table = {name: run.vehicle.params.get(name) for name in run.vehicle.params.names}
+    assert rc == 0, run.example.printed()
+    printed = dict(line.split(": ", 1) for line in run.printed() if ": " in line)
+    assert set(printed) == set(table)
+    for name, value in table.items():
+        assert float(printed[name]) == pytest.approx(value, rel=1e-6), name
+
+
+@needs_server
+def test_firmware_version_is_px4_v1_16_release():
+    with Run("firmware_version") as run:
+        rc = run.example.wait(60.0)
+    assert rc == 0
+    version = next(line for line in run.printed() if line.startswith("Version: "))
+    fields = ("flight_sw_major: 1,", "flight_sw_minor: 16,", "flight_sw_patch: 0,", "flight_sw_version_type: RELEASE")
+    for field in fields:
+        assert field in version, version
+
+
+@needs_server
+def test_telemetry_prints_battery_in_air_and_the_global_position():
+    with Run("telemetry", **GPS) as run:
+        assert run.example.wait_for("latitude_deg: 47.39", 30.0), run.printed()
+        assert run.example.wait_for("Battery: ", 10.0) and run.example.wait_for("In air: False", 10.0)
+        run.example.interrupt()
+    position = next(line for line in run.printed() if line.startswith("Position: "))
+    assert "absolute_altitude_m: 488.0" in position and "relative_altitude_m: 0.0" in position, position
