@@ -16,6 +16,8 @@ the real autopilot.
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from tests.clients.mavproxy_process import MavproxyProcess
@@ -71,6 +73,12 @@ def test_mavproxy_downloads_parameters_lists_missions_and_commands(session):
     assert v.autopilot.mode.key == "LAND"
     assert v.params.stored(HOVER[autopilot]) == pytest.approx(0.45)
 
+    # MAVProxy says "Arming checks disabled" on the HEARTBEAT that shows it armed (1 Hz), right after its "ARMED";
+    # that HEARTBEAT may come after the LAND above on a loaded machine
+    deadline = time.monotonic() + 5.0
+    while not any(text.split("> ")[-1] == "ARMED" for _t, text in mp.lines) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)
     said = "\n".join(text for _t, text in mp.lines)
     quiet = autopilot == "ardupilot"
     assert ("Arming checks disabled" in said) is not quiet
