@@ -23,6 +23,7 @@ with each, and so the vehicle:
 from __future__ import annotations
 
 import logging
+import re
 
 import pytest
 
@@ -97,13 +98,40 @@ def test_offboard_attitude_flies_on_px4_with_a_gps(caplog):
 
 
 @needs_server
-def test_offboard_attitude_waits_for_a_global_position_indoors():
-    with Run("offboard_attitude") as run:
+@pytest.mark.parametrize(
+    ("autopilot", "sections"), [("px4", {}), ("ardupilot", GPS)], ids=["px4-indoors", "ardupilot-gps"]
+)
+def test_offboard_attitude_waits_for_a_global_position(autopilot, sections):
+    """PX4 indoors: no GPS bit in SYS_STATUS. ArduCopter, even with a GPS: it sends SYS_STATUS only when asked
+    (``GCS_Common.cpp`` ``initialise_message_intervals_from_streamrates``, MAV1_EXT_STAT 0) and the example never
+    asks, so MAVSDK's health never comes (as MAVSDK's maintainers say of ArduPilot: mavlink/MAVSDK-Proto#373,
+    mavlink/MAVSDK#2572)."""
+    with Run("offboard_attitude", autopilot, **sections) as run:
         assert run.example.wait_for("Waiting for drone to have a global position estimate...", 30.0), run.printed()
         assert not run.example.wait_for("-- Global position estimate OK", 4.0)
         assert not run.vehicle.stats()["armed"]
         assert run.example.interrupt() != 0  # Ctrl-C ends it
-    assert run.obs.modes == ["HOLD"]
+    assert len(run.obs.modes) == 1
+
+
+@needs_server
+@pytest.mark.parametrize("example", ["offboard_velocity_body", "offboard_position_ned"])
+def test_velocity_and_position_offboard_examples_are_refused(example, caplog):
+    """Real PX4 with a GPS flies them; the vehicle takes attitude and rate setpoints only (a deliberate departure,
+    docs/readme/31-clients.md), so SET_POSITION_TARGET_LOCAL_NED makes no setpoint stream and ``offboard.start()``
+    gets COMMAND_DENIED "Offboard not possible: no setpoint stream"; the example takes its failure path."""
+    caplog.set_level(logging.INFO, logger="sim_bridge.vehicle")
+    with Run(example, **GPS) as run:
+        rc = run.example.wait(60.0)
+        armed = run.vehicle.stats()["armed"]
+    out = run.printed()
+    assert rc == 0, out
+    assert out[-3] == "-- Starting offboard", out
+    # the example's backslash-continued f-string keeps the next line's indentation
+    assert re.fullmatch(r"Starting offboard mode failed\s+with error code:\s+COMMAND_DENIED", out[-2]), out
+    assert out[-1] == "-- Disarming"
+    assert not armed and _transitions(caplog) == []
+    assert "STATUSTEXT: Offboard not possible: no setpoint stream" in caplog.messages
 
 
 @needs_server
