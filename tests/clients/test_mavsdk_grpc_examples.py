@@ -33,7 +33,12 @@ from tests.clients.vehicle_observer import Altitudes
 from tests.vehicle.helpers import start_vehicle, vehicle_config
 
 _MISSING = mavsdk_server_missing()
-needs_server = pytest.mark.skipif(_MISSING is not None, reason=f"literal MAVSDK-Python examples: {_MISSING}")
+_SKIP = pytest.mark.skipif(_MISSING is not None, reason=f"literal MAVSDK-Python examples: {_MISSING}")
+
+
+def needs_server(test):
+    """``mavsdk_server`` marker (select or deselect with ``-m``), skipped with the reason when the server is missing."""
+    return pytest.mark.mavsdk_server(_SKIP(test))
 
 GPS = {"sim": {"gps_location": (47.397742, 8.545594, 488.0)}}  # the SIH SITL's default location
 
