@@ -10,6 +10,7 @@ blob id in the file's header. What a test sees is what a user sees: the exit cod
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -20,7 +21,7 @@ from pathlib import Path
 
 from tests.conftest import free_tcp_port
 
-__all__ = ["EXAMPLES_DIR", "ExampleProcess", "mavsdk_server_missing"]
+__all__ = ["EXAMPLES_DIR", "ExampleProcess", "VehicleProcess", "mavsdk_server_missing"]
 
 HERE = Path(__file__).resolve().parent
 EXAMPLES_DIR = HERE / "mavsdk_python_examples"
@@ -96,3 +97,32 @@ class ExampleProcess:
     def printed(self) -> list[str]:
         with self._cv:
             return list(self.lines)
+
+
+class VehicleProcess:
+    """``pvtol vehicle`` as a user starts it (``--config FILE.toml``, ``--json``), sending MAVLink to ``port``."""
+
+    def __init__(self, port: int, config: Path, autopilot: str = "px4") -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "tools.cli", "vehicle", "--autopilot", autopilot, "--mavlink",
+             f"udpout:127.0.0.1:{port}", "--udp-local-port", "0", "--no-mocap", "--config", str(config), "--json"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
+            cwd=str(HERE.parents[1]),
+        )
+
+    def stop(self, timeout_s: float = 15.0) -> tuple[dict, list[str]]:
+        """SIGINT, as a user ends it: (its statistics JSON, its log lines)."""
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            out, err = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, err = self.proc.communicate()
+            raise AssertionError(f"pvtol vehicle did not end on SIGINT; log: {err}") from None
+        assert self.proc.returncode == 0, err
+        return json.loads(out), err.splitlines()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.communicate()

@@ -28,8 +28,9 @@ import re
 import pytest
 
 from tests.clients.grpc_example_runner import MARKER, UPSTREAM_URL, git_blob_id, header_blob_id, upstream_text
-from tests.clients.grpc_examples import EXAMPLES_DIR, ExampleProcess, mavsdk_server_missing
+from tests.clients.grpc_examples import EXAMPLES_DIR, ExampleProcess, VehicleProcess, mavsdk_server_missing
 from tests.clients.vehicle_observer import Altitudes
+from tests.conftest import free_udp_port
 from tests.vehicle.helpers import start_vehicle, vehicle_config
 
 _MISSING = mavsdk_server_missing()
@@ -82,20 +83,37 @@ def test_vendored_examples_are_the_upstream_text():
 
 
 @needs_server
-def test_offboard_attitude_flies_on_px4_with_a_gps(caplog):
-    caplog.set_level(logging.INFO, logger="sim_bridge.vehicle")
-    with Run("offboard_attitude", **GPS) as run:
-        rc = run.example.wait(60.0)
-        stats = run.vehicle.stats()
-    assert rc == 0, run.example.printed()
-    assert run.printed() == [
+def test_offboard_attitude_flies_on_pvtol_vehicle_px4_with_a_gps(tmp_path):
+    """Against ``pvtol vehicle`` itself (a process, ``[sim] gps_location`` in its TOML); its log and JSON say what it
+    did."""
+    config = tmp_path / "gps.toml"
+    lat, lon, alt = GPS["sim"]["gps_location"]
+    config.write_text(f"[sim]\ngps_location = [{lat}, {lon}, {alt}]\n")
+    port = free_udp_port()
+    vehicle = VehicleProcess(port, config)
+    example = None
+    try:
+        example = ExampleProcess("offboard_attitude", f"udpin://127.0.0.1:{port}")
+        rc = example.wait(90.0)
+        stats, log = vehicle.stop()
+    finally:
+        if example is not None:
+            example.close()
+        vehicle.close()
+    printed = [line for line in example.printed() if not line.startswith("INFO:mavsdk_server")]
+    assert rc == 0, example.printed()
+    assert printed == [
         "Waiting for drone to connect...", "-- Connected to drone!",
         "Waiting for drone to have a global position estimate...", "-- Global position estimate OK",
         "-- Arming", "-- Setting initial setpoint", "-- Starting offboard", "-- Go up at 70% thrust",
         "-- Roll 30 at 60% thrust", "-- Roll -30 at 60% thrust", "-- Hover at 60% thrust", "-- Stopping offboard",
     ]
-    assert _transitions(caplog) == ["mode HOLD -> OFFBOARD", "mode OFFBOARD -> HOLD", "mode HOLD -> LAND"]
-    assert max(run.obs.z) > 1.0  # 70 % then 60 % thrust against a 0.49 hover
+    said = [line.split("sim_bridge.vehicle: ", 1)[-1] for line in log]
+    assert [t for t in said if t.startswith("mode ")] == [
+        "mode HOLD -> OFFBOARD", "mode OFFBOARD -> HOLD", "mode HOLD -> LAND"]
+    assert "STATUSTEXT: Armed by external command" in said
+    assert "STATUSTEXT: Takeoff detected" in said  # 70 % then 60 % thrust against a 0.49 hover: it climbed
+    assert stats["mode"] == "LAND" and stats["armed"]  # the example ends with action.land(); the vehicle descends
     counters = stats["autopilot_counters"]
     assert counters["setpoints_accepted"] > 100  # MAVSDK's 20 Hz stream for ~8 s
     assert counters["roll_yaw_ignored"] > 0  # the example rolls +-30 deg; the PVTOL flies pitch only
