@@ -1,5 +1,8 @@
 """MAVSDK 4 (in-process binding) runs MAVSDK-Python's stock offboard flows against both vehicle flavours.
 
+(These are the flows ported call for call to the 4.x API; the example files themselves run literally on
+``mavsdk-grpc`` in ``test_mavsdk_grpc_examples.py``.)
+
 What the real autopilots do with them (and so the vehicle):
 
 - PX4: ``action.arm()`` in Hold, one setpoint, ``offboard.start()`` at once -> OFFBOARD accepted (Commander's

@@ -201,3 +201,15 @@ def test_telemetry_prints_battery_in_air_and_the_global_position():
         run.example.interrupt()
     position = next(line for line in run.printed() if line.startswith("Position: "))
     assert "absolute_altitude_m: 488.0" in position and "relative_altitude_m: 0.0" in position, position
+
+
+@needs_server
+@pytest.mark.parametrize(("example", "lines"), [
+    ("telemetry_flight_mode", ["FlightMode: HOLD"]),  # MAVSDK's name for PX4's AUTO.LOITER (the boot mode)
+    ("telemetry_is_armed_is_in_air", ["Is_armed: False", "Is_in_air: False"]),
+])
+def test_telemetry_examples_print_the_boot_state(example, lines):
+    with Run(example) as run:
+        for line in lines:
+            assert run.example.wait_for(line, 30.0), run.printed()
+        run.example.interrupt()
