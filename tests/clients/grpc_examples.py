@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -26,6 +27,7 @@ __all__ = ["EXAMPLES_DIR", "ExampleProcess", "VehicleProcess", "mavsdk_server_mi
 HERE = Path(__file__).resolve().parent
 EXAMPLES_DIR = HERE / "mavsdk_python_examples"
 RUNNER = HERE / "grpc_example_runner.py"
+_SERVER_LOG = re.compile(r"^(INFO|WARNING|ERROR|DEBUG):mavsdk_server:|\(\w+\.(cpp|hpp|h):\d+\)$")
 
 
 def mavsdk_server_missing() -> str | None:
@@ -97,6 +99,11 @@ class ExampleProcess:
     def printed(self) -> list[str]:
         with self._cv:
             return list(self.lines)
+
+    def example_lines(self) -> list[str]:
+        """What the example printed itself: without mavsdk_server's log lines (relayed through Python logging, as
+        "INFO:mavsdk_server:..." where the example configured logging, else bare; each ends "(file.cpp:N)")."""
+        return [line for line in self.printed() if not _SERVER_LOG.search(line)]
 
 
 class VehicleProcess:

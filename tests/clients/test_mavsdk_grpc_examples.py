@@ -41,6 +41,7 @@ def needs_server(test):
     """``mavsdk_server`` marker (select or deselect with ``-m``), skipped with the reason when the server is missing."""
     return pytest.mark.mavsdk_server(_SKIP(test))
 
+
 GPS = {"sim": {"gps_location": (47.397742, 8.545594, 488.0)}}  # the SIH SITL's default location
 
 
@@ -63,8 +64,7 @@ class Run:
         self.vehicle.close()
 
     def printed(self) -> list[str]:
-        """What the example printed itself (without mavsdk_server's log lines)."""
-        return [line for line in self.example.printed() if not line.startswith("INFO:mavsdk_server")]
+        return self.example.example_lines()
 
 
 def _transitions(caplog) -> list[str]:
@@ -100,7 +100,7 @@ def test_offboard_attitude_flies_on_pvtol_vehicle_px4_with_a_gps(tmp_path):
         if example is not None:
             example.close()
         vehicle.close()
-    printed = [line for line in example.printed() if not line.startswith("INFO:mavsdk_server")]
+    printed = example.example_lines()
     assert rc == 0, example.printed()
     assert printed == [
         "Waiting for drone to connect...", "-- Connected to drone!",
