@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Creates .venv (if missing or stale) and installs the project with its test extra.
+# Creates .venv (if missing or stale) and installs the project with its test and docs extras.
 # Idempotent: re-running only reinstalls when pyproject.toml changed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,6 +10,6 @@ fi
 stamp=.venv/.pvtol-installed
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
     .venv/bin/python -m pip install -q --upgrade pip >/dev/null
-    .venv/bin/python -m pip install -q -e ".[test]"
+    .venv/bin/python -m pip install -q -e ".[test,docs]"
     touch "$stamp"
 fi

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Whole test suite: lint, then pytest in two steps.
+# Whole test suite: lint, the documentation site's strict build, then pytest in two steps.
 #
 # 1. Every test but the wall-clock timing ones (`-m "not realtime"`), in parallel with pytest-xdist: the tests pick
 #    free ports (tests/conftest.py) and write only under their tmp_path, so workers never collide. This step's
@@ -20,6 +20,9 @@ for a in "$@"; do
 done
 bash scripts/bootstrap.sh
 .venv/bin/ruff check .
+# The documentation site (mkdocs.yml, docs/): any warning (a broken link or anchor, a page missing from the nav)
+# fails the run. Not --quiet: with it MkDocs 1.6 no longer counts the warnings that --strict turns into a failure.
+NO_MKDOCS_2_WARNING=1 .venv/bin/mkdocs build --strict --site-dir site
 parallel=(-n auto --dist loadgroup)
 start=$(date +%s)
 if [ "${#args[@]}" -gt 0 ]; then
