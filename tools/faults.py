@@ -109,11 +109,11 @@ FAULTS = {f.name: f for f in fault_matrix()}
 # (mocap rate 120 Hz is the default, i.e. ``nominal``.)
 
 MC_P = {"dropout": 0.10, "occlusions": 0.50, "frozen": 0.05, "jump": 0.10, "weak_motor": 0.10, "reboot": 0.02}
-"""Monte Carlo: probability of each episodic fault in one draw (docs/readme/75-faults.md)."""
+"""Monte Carlo: probability of each episodic fault in one draw (docs/reliability/monte-carlo.md)."""
 
 
 def random_fault(rng: random.Random, index: int) -> Fault:
-    """A random, realistic combination for Monte Carlo (distributions in docs/readme/75-faults.md).
+    """A random, realistic combination for Monte Carlo (distributions in docs/reliability/monte-carlo.md).
 
     The continuous errors are drawn every time, at the size a lab that calibrated its vehicle sees: the hover thrust
     is the calibrated one (PX4's hover-thrust estimate) to N(0, 2 %) truncated at +-5 % (the laws' altitude loop of

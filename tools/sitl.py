@@ -54,7 +54,7 @@ class SitlBinaries:
         for name in ENV[autopilot]:
             path = self.env.get(name, "")
             if not path:
-                return f"{name} is not set (the {autopilot} SITL, built from source; see the README)"
+                return f"{name} is not set (the {autopilot} SITL, built from source; see docs/flying/real-sitl.md)"
             if not Path(path).exists():
                 return f"{name}={path} does not exist"
         return None

@@ -213,7 +213,8 @@ def test_geofence_breach_lands(fly):
 
 def test_tilt_beyond_the_limit_lands(fly):
     # NLB through the autopilot's attitude loop (type_mask 7) overshoots: it pitched to 37 deg and crashed with the
-    # default 60 deg limit (README, offboard section). A limit just above the 35 deg setpoint envelope catches it.
+    # default 60 deg limit (docs/flying/the-loop.md, failsafes). A limit just above the 35 deg setpoint envelope
+    # catches it.
     base = OffboardConfig()
     base = replace(base, attitude=replace(base.attitude, torque_setpoint="attitude"),
                    failsafe=replace(base.failsafe, tilt_limit_deg=36.0))

@@ -39,8 +39,8 @@ def test_law_flies_paper_mission(fly, controller, autopilot):
     order = [e["to"] for e in result.events if e["type"] == "state"]
     assert order == ["stream_idle", "arming", "enter_offboard", "takeoff", "mission", "land", "spool_down", "disarm",
                      "done"]
-    # How the real SITLs end every flight (README "Real autopilots"): PX4 detects the landing at thrust 0 and takes
-    # our disarm (MulticopterLandDetector.cpp); ArduCopter in GUIDED_NOGPS never does and refuses it, so its LAND
+    # How the real SITLs end every flight (docs/results/real-autopilots.md): PX4 detects the landing at thrust 0 and
+    # takes our disarm (MulticopterLandDetector.cpp); ArduCopter in GUIDED_NOGPS never does and refuses it, so its LAND
     # finishes (land_detector.cpp update_throttle_mix, AP_Arming_Copter::disarm).
     assert summary["landing"] == {"px4": "disarmed", "ardupilot": "autopilot_land"}[autopilot], summary["landing"]
 
@@ -49,7 +49,7 @@ def test_law_flies_paper_mission(fly, controller, autopilot):
 def test_lb_paper_mission_converges(fly, autopilot):
     """LB's slowest pole is -k4 = -0.1 1/s: in 20 s segments it converges but cannot settle (as in `pvtol sim`).
     Not on PX4: against SIH's drag the slow law creeps (end errors 1.9, 0.9, 0.01 m; real PX4 SITL: x IAE 105-113
-    against 89), which the README's real-SITL table reports."""
+    against 89), which the real-SITL table of docs/results/real-autopilots.md reports."""
     result, summary = fly("lb", autopilot=autopilot)
     assert result.outcome == "completed", summary
     errors = segment_end_errors(result)

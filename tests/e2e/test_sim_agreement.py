@@ -3,7 +3,8 @@
 The vehicle is configured so its attitude loop is Eq. 64's PD (k_theta = P_att * P_rate = 2 * 8 = 16, k_thetadot =
 P_rate = 8) with ideal actuators. The one thing an attitude+thrust setpoint cannot carry is Eq. 64's thetadot_d
 feed-forward, so the sim side runs the HSC with ``thetadot_d_feedforward=False``: then the two agree within a few
-percent. The default vehicle (PX4-like gains, motor limits and lag) and the printed Eq. 64 are compared in the README.
+percent. The default vehicle (PX4-like gains, motor limits and lag) and the printed Eq. 64 are compared in
+docs/results/loopback-flights.md.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def test_hsc_flight_matches_sim(fly):
         assert flown["x"][key] == pytest.approx(sim["x"][key], rel=0.05), (key, flown["x"], sim["x"])
     # Settling is a threshold crossing on the HSC's slow final approach into the 5 cm band: the 120 Hz mocap and
     # the estimator's velocity lag (25 ms) move it by up to 2.4 s (with 1 kHz mocap the last segment matches to
-    # 0.01 s; README). The integrals above are the tight comparison.
+    # 0.01 s; docs/results/loopback-flights.md). The integrals above are the tight comparison.
     for a, b in zip(flown["settling_time_s"], sim["settling_time_s"], strict=True):
         assert a == pytest.approx(b, abs=2.5)
     assert flown["peak_abs_theta_rad"] == pytest.approx(sim["peak_abs_theta_rad"], rel=0.1)

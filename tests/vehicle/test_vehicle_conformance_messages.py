@@ -3,7 +3,7 @@
 Each test names the real autopilot's source file that says so. The recorded-transcript suite
 (``test_vehicle_conformance.py``) covers heartbeats, streams, intervals, parameters and offboard entry from real
 SITL runs; this one covers the requests ground stations and SDKs make besides flying. Departures on purpose are in
-the README's table (docs/readme/31-clients.md).
+the table of docs/simulated-vehicle/clients.md.
 """
 
 from __future__ import annotations
