@@ -155,6 +155,48 @@ def test_the_link_check_catches_what_it_must(tmp_path):
     assert _links(page) == [(1, "a.md"), (1, "../fig.png")]
 
 
+def _markdown_pitfalls(text: str) -> list[str]:
+    """What GitHub renders but MkDocs' Python-Markdown does not: a list straight after a paragraph line (it stays
+    part of the paragraph), a nested item or a fence indented 1-3 spaces (Python-Markdown nests by 4), a fence with
+    text right after it, and Markdown inside a raw <details> block without `markdown="1"`."""
+    found, fence, prev = [], False, ""
+    for i, line in enumerate(text.splitlines(), 1):
+        stripped = line.lstrip()
+        indent = len(line) - len(stripped)
+        if stripped.startswith(("```", "~~~")):
+            if 0 < indent < 4:
+                found.append(f"{i}: fence indented {indent} spaces (use 4 inside a list item)")
+            fence = not fence
+        elif fence:
+            pass
+        elif re.match(r"(\d+\.|[-*]) ", line) and prev.strip() and not re.match(r"\s*(\d+\.|[-*]) |#|\s", prev):
+            found.append(f"{i}: list right after a paragraph line (add a blank line)")
+        elif re.match(r" {1,3}[-*] ", line):
+            found.append(f"{i}: nested list item indented {indent} spaces (use 4)")
+        elif prev.strip().startswith("```") and not fence and line.strip() and prev.strip() == "```":
+            found.append(f"{i}: text right after a fence (add a blank line)")
+        elif stripped.startswith("<details") and 'markdown="1"' not in stripped:
+            found.append(f'{i}: <details> without markdown="1"')
+        prev = line
+    return found
+
+
+@pytest.mark.parametrize("path", sorted(DOCS.rglob("*.md")), ids=lambda p: str(p.relative_to(ROOT)))
+def test_pages_render_in_mkdocs_as_on_github(path):
+    assert not _markdown_pitfalls(path.read_text(encoding="utf-8")), "\n".join(_markdown_pitfalls(path.read_text()))
+
+
+def test_the_pitfall_check_catches_what_it_must():
+    gfm_only = "Text:\n- item\n\n- a\n  - nested\n\n- b\n\n  ```sh\n  x\n  ```\nafter\n"
+    assert _markdown_pitfalls(gfm_only) == [
+        "2: list right after a paragraph line (add a blank line)", "5: nested list item indented 2 spaces (use 4)",
+        "9: fence indented 2 spaces (use 4 inside a list item)",
+        "11: fence indented 2 spaces (use 4 inside a list item)", "12: text right after a fence (add a blank line)"]
+    assert _markdown_pitfalls("<details><summary>s</summary>\n") == ['1: <details> without markdown="1"']
+    both = '## Head\n- item\n    - nested\n\n    ```sh\n    x\n    ```\n\n<details markdown="1">\n'
+    assert _markdown_pitfalls(both) == []
+
+
 def test_every_page_is_in_the_nav_and_every_nav_entry_exists():
     nav = _nav_pages()
     pages = {str(p.relative_to(DOCS)) for p in DOCS.rglob("*.md")}
