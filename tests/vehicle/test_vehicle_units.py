@@ -235,7 +235,7 @@ def test_lockstep_sync_state_machine():
 def test_readme_toml_example_loads(tmp_path):
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[2] / "docs" / "readme" / "30-vehicle.md").read_text()
+    text = (Path(__file__).resolve().parents[2] / "docs" / "simulated-vehicle" / "index.md").read_text()
     block = text.split("```toml\n", 1)[1].split("```", 1)[0]
     f = tmp_path / "readme.toml"
     f.write_text(block)
