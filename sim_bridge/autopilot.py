@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from interfaces.autopilot_params import AP_GUID_OPTIONS, AP_GUID_OPTIONS_THRUST_AS_THRUST
 from interfaces.mavlink import mavlink
 from sim_bridge.ap_attitude import AttitudeTargetShaper, angle_boost
 from sim_bridge.flavours import PX4, Flavour, ModeDef
@@ -55,7 +56,6 @@ _SEV_INFO = mavlink.MAV_SEVERITY_INFO
 _SEV_WARNING = mavlink.MAV_SEVERITY_WARNING
 _SEV_CRITICAL = mavlink.MAV_SEVERITY_CRITICAL
 _ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
-GUID_OPTIONS_THRUST_AS_THRUST = 1 << 3
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,7 +196,7 @@ class Autopilot:
             self._disarm_delay = -1.0
         else:
             self._land_speed = float(p.get("LAND_SPEED")) / 100.0
-            self._thrust_as_thrust = bool(int(p.get("GUID_OPTIONS")) & GUID_OPTIONS_THRUST_AS_THRUST)
+            self._thrust_as_thrust = bool(int(p.get(AP_GUID_OPTIONS)) & AP_GUID_OPTIONS_THRUST_AS_THRUST)
             self._speed_up = float(p.get("WPNAV_SPEED_UP")) / 100.0
             self._speed_dn = float(p.get("WPNAV_SPEED_DN")) / 100.0
             d = float(p.get("DISARM_DELAY"))

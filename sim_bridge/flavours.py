@@ -1,23 +1,18 @@
 """What the emulated PX4 and ArduPilot Copter put on the wire differently: ids, modes, results, magic numbers.
 
-Facts and where they come from:
+The facts both ends share live in ``interfaces`` (one copy): ``autopilot_modes`` (names, HEARTBEAT ids, PX4
+``custom_mode = main << 16 | sub << 24``, ArduCopter mode numbers), ``force_arm`` (the COMPONENT_ARM_DISARM magic
+numbers, and that PX4's force-arm over MAVLink still runs the checks), ``param_encoding`` (integer parameters PX4
+bytewise, ArduPilot C-cast), ``autopilot_params`` (hover thrust, offboard timeout). This module adds what only the
+vehicle needs:
 
-- HEARTBEAT ``autopilot``: PX4 = MAV_AUTOPILOT_PX4 (12), ArduPilot = MAV_AUTOPILOT_ARDUPILOTMEGA (3); ``type``
-  MAV_TYPE_QUADROTOR for both.
-- PX4 ``custom_mode`` = ``main << 16 | sub << 24`` (``px4_custom_mode.h``: a union of a u16 reserved, u8 main,
-  u8 sub); ``mavutil.interpret_px4_mode`` decodes it. ``base_mode`` (PX4 ``get_mavlink_navigation_mode``):
-  CUSTOM_MODE_ENABLED, SAFETY_ARMED when armed, and AUTO | GUIDED | STABILIZE in the auto and offboard modes.
-  DO_SET_MODE: ``param1`` must have MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ``param2`` = main, ``param3`` = sub
-  (Commander ``VEHICLE_CMD_DO_SET_MODE``); a refused change is TEMPORARILY_REJECTED, as is a refused arm.
-- ArduPilot Copter ``custom_mode`` = the mode number (STABILIZE 0, ALT_HOLD 2, LAND 9, GUIDED_NOGPS 20, ...);
-  ``base_mode`` (``GCS_MAVLINK_Copter::base_mode``): CUSTOM_MODE_ENABLED | STABILIZE_ENABLED | MANUAL_INPUT_ENABLED,
-  plus SAFETY_ARMED. DO_SET_MODE ``param2`` = mode number; a refused change or arm is FAILED.
-- Force magic numbers (COMPONENT_ARM_DISARM ``param2``): PX4 21196 for both directions, but PX4's Commander calls
-  ``arm(reason, cmd.from_external || !forced)``, so a *MAVLink* force-arm still runs the arming checks; only the
-  forced disarm (in flight) takes effect. ArduPilot: ``magic_force_arm_value`` 2989 skips the pre-arm checks,
-  ``magic_force_disarm_value`` 21196 allows disarming in flight (GCS.h).
-- Integer parameters in PARAM_VALUE: PX4 bytewise (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), ArduPilot C-cast
-  (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST).
+- ``base_mode``: PX4 (``get_mavlink_navigation_mode``) CUSTOM_MODE_ENABLED, SAFETY_ARMED when armed, and AUTO |
+  GUIDED | STABILIZE in the auto and offboard modes; ArduPilot (``GCS_MAVLINK_Copter::base_mode``)
+  CUSTOM_MODE_ENABLED | STABILIZE_ENABLED | MANUAL_INPUT_ENABLED, plus SAFETY_ARMED.
+- DO_SET_MODE: ``param1`` must have MAV_MODE_FLAG_CUSTOM_MODE_ENABLED; PX4 ``param2`` = main, ``param3`` = sub
+  (Commander ``VEHICLE_CMD_DO_SET_MODE``), a refused change is TEMPORARILY_REJECTED, as is a refused arm; ArduPilot
+  ``param2`` = mode number, a refused change or arm is FAILED.
+- Capabilities (AUTOPILOT_VERSION): MAVLink 2, the flavour's parameter encoding, SET_ATTITUDE_TARGET, COMMAND_INT.
 
 Only the modes this vehicle can fly are accepted (the rest is refused with the flavour's result): PX4 AUTO.LOITER
 ("Hold", the boot mode), AUTO.LAND, OFFBOARD; ArduPilot STABILIZE (boot mode), ALT_HOLD, LAND, GUIDED_NOGPS.
@@ -27,7 +22,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from interfaces import autopilot_modes as am
+from interfaces import force_arm
+from interfaces.autopilot_params import HOVER_THRUST_PARAM, OFFBOARD_TIMEOUT_PARAM
 from interfaces.mavlink import mavlink
+from interfaces.param_encoding import uses_bytewise_params
 
 __all__ = ["ModeDef", "Flavour", "PX4", "ARDUPILOT", "flavour_by_name", "BEHAVIOURS", "mode_refusal_text"]
 
@@ -52,10 +51,6 @@ class ModeDef:
     def __post_init__(self) -> None:
         if self.behaviour not in BEHAVIOURS:
             raise ValueError(f"behaviour {self.behaviour!r} must be one of {BEHAVIOURS}")
-
-
-def _px4_custom(main: int, sub: int = 0) -> int:
-    return (main & 0xFF) << 16 | (sub & 0xFF) << 24
 
 
 @dataclass(frozen=True, slots=True)
@@ -99,9 +94,9 @@ class Flavour:
             return None, self.mode_rejected if self is PX4 else _F.MAV_RESULT_UNSUPPORTED
         if self is PX4:
             for m in self.modes:
-                cm_main = (m.custom_mode >> 16) & 0xFF
-                cm_sub = (m.custom_mode >> 24) & 0xFF
-                if main == cm_main and (sub == cm_sub or main == 6):
+                cm_main = am.px4_main_mode(m.custom_mode)
+                cm_sub = am.px4_sub_mode(m.custom_mode)
+                if main == cm_main and (sub == cm_sub or main == am.PX4_MAIN_MODE_OFFBOARD):
                     return m.key, _F.MAV_RESULT_ACCEPTED
             return None, self.mode_rejected
         for m in self.modes:
@@ -112,19 +107,25 @@ class Flavour:
     def decode_custom_mode(self, custom_mode: int) -> tuple[str | None, int]:
         """Mode key of a SET_MODE message's ``custom_mode``."""
         if self is PX4:
-            return self.decode_set_mode(_CUSTOM, (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
+            return self.decode_set_mode(_CUSTOM, am.px4_main_mode(custom_mode), am.px4_sub_mode(custom_mode))
         return self.decode_set_mode(_CUSTOM, custom_mode, 0)
+
+
+def _force_arm_magic(name: str) -> float | None:
+    return force_arm.force_magic(name, arm=True) if force_arm.force_arm_skips_checks(name) else None
 
 
 _PX4_AUTO_FLAGS = _F.MAV_MODE_FLAG_AUTO_ENABLED | _F.MAV_MODE_FLAG_GUIDED_ENABLED | _F.MAV_MODE_FLAG_STABILIZE_ENABLED
 
 PX4 = Flavour(
-    name="px4",
-    autopilot=_F.MAV_AUTOPILOT_PX4,
+    name=am.PX4,
+    autopilot=am.AUTOPILOT_IDS[am.PX4],
     modes=(
-        ModeDef("HOLD", "hold", _px4_custom(4, 3), _PX4_AUTO_FLAGS),  # AUTO.LOITER
-        ModeDef("LAND", "land", _px4_custom(4, 6), _PX4_AUTO_FLAGS, armable=False),  # AUTO.LAND
-        ModeDef("OFFBOARD", "offboard", _px4_custom(6, 0), _PX4_AUTO_FLAGS),
+        ModeDef("HOLD", "hold", am.px4_custom_mode(am.PX4_MAIN_MODE_AUTO, am.PX4_SUB_MODE_AUTO_LOITER),
+                _PX4_AUTO_FLAGS),
+        ModeDef("LAND", "land", am.px4_custom_mode(am.PX4_MAIN_MODE_AUTO, am.PX4_SUB_MODE_AUTO_LAND),
+                _PX4_AUTO_FLAGS, armable=False),
+        ModeDef("OFFBOARD", "offboard", am.px4_custom_mode(am.PX4_MAIN_MODE_OFFBOARD), _PX4_AUTO_FLAGS),
     ),
     boot_mode="HOLD",
     offboard_mode="OFFBOARD",
@@ -132,11 +133,11 @@ PX4 = Flavour(
     hold_mode="HOLD",
     mode_rejected=_F.MAV_RESULT_TEMPORARILY_REJECTED,
     arm_denied=_F.MAV_RESULT_TEMPORARILY_REJECTED,
-    force_arm_magic=None,
-    force_disarm_magic=21196.0,
-    param_bytewise=True,
-    hover_param="MPC_THR_HOVER",
-    offboard_timeout_param="COM_OF_LOSS_T",
+    force_arm_magic=_force_arm_magic(am.PX4),
+    force_disarm_magic=force_arm.force_magic(am.PX4, arm=False),
+    param_bytewise=uses_bytewise_params(am.PX4),
+    hover_param=HOVER_THRUST_PARAM[am.PX4],
+    offboard_timeout_param=OFFBOARD_TIMEOUT_PARAM[am.PX4],
     capabilities=(
         _F.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         | _F.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
@@ -148,13 +149,13 @@ PX4 = Flavour(
 _AP_FLAGS = _F.MAV_MODE_FLAG_STABILIZE_ENABLED | _F.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
 
 ARDUPILOT = Flavour(
-    name="ardupilot",
-    autopilot=_F.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    name=am.ARDUPILOT,
+    autopilot=am.AUTOPILOT_IDS[am.ARDUPILOT],
     modes=(
-        ModeDef("STABILIZE", "manual", 0, _AP_FLAGS),
-        ModeDef("ALT_HOLD", "hold", 2, _AP_FLAGS),
-        ModeDef("LAND", "land", 9, _AP_FLAGS, armable=False),
-        ModeDef("GUIDED_NOGPS", "offboard", 20, _AP_FLAGS),
+        ModeDef("STABILIZE", "manual", am.AP_MODE_STABILIZE, _AP_FLAGS),
+        ModeDef("ALT_HOLD", "hold", am.AP_MODE_ALT_HOLD, _AP_FLAGS),
+        ModeDef("LAND", "land", am.AP_MODE_LAND, _AP_FLAGS, armable=False),
+        ModeDef("GUIDED_NOGPS", "offboard", am.AP_MODE_GUIDED_NOGPS, _AP_FLAGS),
     ),
     boot_mode="STABILIZE",
     offboard_mode="GUIDED_NOGPS",
@@ -162,11 +163,11 @@ ARDUPILOT = Flavour(
     hold_mode="ALT_HOLD",
     mode_rejected=_F.MAV_RESULT_FAILED,
     arm_denied=_F.MAV_RESULT_FAILED,
-    force_arm_magic=2989.0,
-    force_disarm_magic=21196.0,
-    param_bytewise=False,
-    hover_param="MOT_THST_HOVER",
-    offboard_timeout_param="GUID_TIMEOUT",
+    force_arm_magic=_force_arm_magic(am.ARDUPILOT),
+    force_disarm_magic=force_arm.force_magic(am.ARDUPILOT, arm=False),
+    param_bytewise=uses_bytewise_params(am.ARDUPILOT),
+    hover_param=HOVER_THRUST_PARAM[am.ARDUPILOT],
+    offboard_timeout_param=OFFBOARD_TIMEOUT_PARAM[am.ARDUPILOT],
     capabilities=(
         _F.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         | _F.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
@@ -177,10 +178,6 @@ ARDUPILOT = Flavour(
 
 _BY_NAME = {PX4.name: PX4, ARDUPILOT.name: ARDUPILOT}
 
-ARDUPILOT_POSITION_MODES = {3: "AUTO", 4: "GUIDED", 5: "LOITER", 6: "RTL", 7: "CIRCLE", 16: "POSHOLD", 17: "BRAKE",
-                            21: "SMARTRTL"}
-"""ArduCopter modes whose ``requires_GPS()`` is true (``ArduCopter/mode.h``), by number, with ``Mode::name()``."""
-
 
 def mode_refusal_text(flavour: Flavour, custom_mode: float) -> str | None:
     """The STATUSTEXT a refused mode change gets, where the real autopilot sends one: ArduCopter refuses a mode that
@@ -190,7 +187,7 @@ def mode_refusal_text(flavour: Flavour, custom_mode: float) -> str | None:
     if flavour is not ARDUPILOT:
         return None
     try:
-        name = ARDUPILOT_POSITION_MODES.get(int(custom_mode))
+        name = am.AP_POSITION_MODES.get(int(custom_mode))
     except (ValueError, OverflowError):
         return None
     return None if name is None else f"Mode change to {name} failed: requires position"

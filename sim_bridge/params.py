@@ -22,8 +22,8 @@ rounded and held in their type's range), and the reply carries it. The emulation
 ``[minimum, maximum]`` below (``get``): a zero hover thrust would only crash it. The config file's ``[params]`` are
 checked strictly against that range.
 
-Wire encoding of integer parameters follows the flavour: PX4 bytewise (the int's bytes in the float field),
-ArduPilot C-cast (``float(value)``).
+Wire encoding of integer parameters follows the flavour (``interfaces.param_encoding``, shared with the offboard
+link): PX4 bytewise (the int's bytes in the float field), ArduPilot C-cast (``float(value)``).
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from interfaces.mavlink import mavlink
+from interfaces.param_encoding import bytewise_float, bytewise_int, int_param_range, is_integer_param_type
 
 __all__ = ["ParamDef", "ParamTable", "PX4_PARAMS", "ARDUPILOT_PARAMS", "param_defs"]
 
@@ -41,7 +42,6 @@ REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
 INT32 = mavlink.MAV_PARAM_TYPE_INT32
 INT16 = mavlink.MAV_PARAM_TYPE_INT16
 INT8 = mavlink.MAV_PARAM_TYPE_INT8
-_INT_FORMATS = {INT32: "<i", INT16: "<h", INT8: "<b"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,7 +55,7 @@ class ParamDef:
 
     @property
     def is_int(self) -> bool:
-        return self.param_type in _INT_FORMATS
+        return is_integer_param_type(self.param_type)
 
 
 PX4_PARAMS = (
@@ -235,8 +235,7 @@ class ParamTable:
         range."""
         d = self._defs[name]
         if d.is_int:
-            bits = 8 * struct.calcsize(_INT_FORMATS[d.param_type])
-            lo, hi = -(1 << (bits - 1)), (1 << (bits - 1)) - 1
+            lo, hi = int_param_range(d.param_type)
             new = int(min(max(value + (0.01 if value >= 0 else -0.01), lo), hi))
         else:
             new = self._coerce(d, value)
@@ -270,8 +269,7 @@ class ParamTable:
             return float(v)
         if not self.bytewise:
             return float(v)
-        raw = struct.pack(_INT_FORMATS[d.param_type], int(v)).ljust(4, b"\0")
-        return struct.unpack("<f", raw)[0]
+        return bytewise_float(int(v), d.param_type)
 
     def decode_wire(self, name: str, wire: float) -> float | int | None:
         """Value a PARAM_SET's float field carries for ``name`` (``None`` if it cannot be decoded)."""
@@ -285,5 +283,4 @@ class ParamTable:
             raw = struct.pack("<f", wire)
         except (OverflowError, struct.error):
             return None
-        fmt = _INT_FORMATS[d.param_type]
-        return struct.unpack(fmt, raw[: struct.calcsize(fmt)])[0]
+        return bytewise_int(raw, d.param_type)

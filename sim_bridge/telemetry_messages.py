@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 from interfaces.frames import ned_from_planar, quat_conjugate, quat_from_euler, rotate
+from interfaces.lockstep_wire import LK_POSE_SEQ_NAME, LK_POSE_SEQ_WIRE, NO_POSE_SEQ
 from interfaces.mavlink import mavlink
 from sim_bridge.extra_telemetry import EXTRA_STREAM_IDS, ExtraTelemetry
 from sim_bridge.health import sys_status_bits
@@ -43,10 +44,6 @@ STREAM_IDS = {
 }
 """Telemetry streams in emission order at a sync point (ATTITUDE, the sync message, last)."""
 
-LK_POSE_SEQ_NAME = "lk_pose_seq"
-LK_POSE_SEQ_WIRE = LK_POSE_SEQ_NAME.encode()[:10]
-"""docs/contracts.md names it "lk_pose_seq", but NAMED_VALUE_INT.name is char[10]: the wire carries "lk_pose_se"."""
-
 
 class TelemetryMessages:
     """Builders of the vehicle's telemetry (see the module docstring)."""
@@ -55,7 +52,7 @@ class TelemetryMessages:
         self._v = vehicle
         self._enc = enc = vehicle.endpoint.encoder
         self._att_msg = enc.attitude_encode(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        self._nvi_msg = enc.named_value_int_encode(0, LK_POSE_SEQ_WIRE, -1)
+        self._nvi_msg = enc.named_value_int_encode(0, LK_POSE_SEQ_WIRE, NO_POSE_SEQ)
         self.builders = {
             ID_HEARTBEAT: self.heartbeat,
             ID_ATTITUDE: self.attitude,
@@ -72,7 +69,7 @@ class TelemetryMessages:
         m = self._nvi_msg
         m.time_boot_ms = t_ms & 0xFFFFFFFF
         mocap = self._v.mocap
-        m.value = mocap.last_seq if mocap is not None else -1
+        m.value = mocap.last_seq if mocap is not None else NO_POSE_SEQ
         return m
 
     def heartbeat(self):
