@@ -257,6 +257,16 @@ class MocapSampler:
         assert self._t0_ns is not None
         return self._t0_ns + round(k * 1e9 / self.rate_hz)
 
+    def next_event_ns(self) -> int:
+        """Sim time of the next capture or release: a ``step`` before it captures and publishes nothing, so a caller
+        may skip those steps (0 before the first step: its time sets the clock, call it then)."""
+        if self._t0_ns is None:
+            return 0
+        t = self._due_ns(self._k)
+        if self._queue:
+            t = min(t, self._queue[0].t_release_sim_ns)
+        return t
+
     def _dropout_mode(self, t_sim_ns: int) -> str | None:
         for d in self.dropouts:
             if d.contains(t_sim_ns):

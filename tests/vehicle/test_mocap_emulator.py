@@ -68,6 +68,22 @@ def test_latency_shifts_publication_in_sim_time():
     assert len(pub) == 98  # the last two captures are still in flight at t = 1 s
 
 
+def test_steps_before_next_event_change_nothing():
+    """``next_event_ns``: stepping only at and after it publishes exactly what stepping every 1 ms step does (the
+    vehicle skips the calls in between), with latency, noise and dropouts; 0 before the first step."""
+    kw = dict(latency_s=0.0123, position_noise_m=0.01, dropouts=[(0.1, 0.05, "untracked"), (0.3, 0.02, "silent")])
+    every, skipping = MocapSampler(120.0, **kw), MocapSampler(120.0, **kw)
+    assert skipping.next_event_ns() == 0
+    a, b, calls = [], [], 0
+    for t in range(0, 500 * MS, MS):
+        a += every.step(t, POS, Q, stamp_ns=t)
+        if t >= skipping.next_event_ns():
+            calls += 1
+            b += skipping.step(t, POS, Q, stamp_ns=t)
+            assert skipping.next_event_ns() > t
+    assert b == a and len(a) > 50 and calls < 150
+
+
 def test_publish_stamp_in_another_clock_domain():
     # real time: the caller passes time.time_ns()-like stamps; sim time only drives due times and latency
     sampler = MocapSampler(50.0, latency_s=0.01)
