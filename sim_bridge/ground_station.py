@@ -51,7 +51,7 @@ class GroundStationServices:
 
     def _mission_handler(self, handler):
         def on_message(m) -> None:
-            if self._v._for_us(m):
+            if self._v.for_us(m):
                 self.counters["mission"] += 1
                 self._send(handler(m))
 
@@ -80,7 +80,7 @@ class GroundStationServices:
         view = sim.telemetry_view()
         n, e, d = ned_from_planar(view.x, 0.0, view.z, sim.psi_line)
         if v.home.update(n, e, d, armed=v.autopilot.armed, arming=arming) and v.flavour.name == "ardupilot":
-            self._send([v._builders[M.MAVLINK_MSG_ID_HOME_POSITION]()])
+            self._send([v.messages.builders[M.MAVLINK_MSG_ID_HOME_POSITION]()])
 
     def _on_ping(self, m) -> None:
         if m.target_system == 0 and m.target_component == 0:

@@ -9,11 +9,27 @@ of the two newest sync points brings it back to lockstep at the next sync point.
 
 Any SET_ATTITUDE_TARGET addressed to the vehicle counts as an answer, whether or not it is a valid setpoint: the
 handshake is about time, validity is the autopilot's business (a rejected setpoint is counted and reported there).
+
+:func:`sync_point` is the vehicle's side of one sync point, exactly docs/contracts.md "Lockstep handshake": at sim
+time ``T`` the mocap poses due up to ``T`` have been published, then every other telemetry due is sent (and the
+STATUSTEXTs of events since the last sync point), then ``NAMED_VALUE_INT(time_boot_ms=T_ms, "lk_pose_seq", newest
+published seq or -1)`` (``interfaces.lockstep_wire``), then ``ATTITUDE(time_boot_ms=T_ms)``, in this order and in
+one datagram. It then handles incoming messages (commands are acknowledged at once) until the answer, re-sending
+the pending NAMED_VALUE_INT + ATTITUDE every ``lockstep.resend_s`` of wall time (until a client first answers, with
+a HEARTBEAT in front, so a client that waits for a heartbeat before answering can start), or until ``timeout_s`` of
+silence from a client that had answered drops it to real time.
 """
 
 from __future__ import annotations
 
-__all__ = ["LockstepSync"]
+import logging
+import time
+
+from interfaces.lockstep_wire import SYNC_MESSAGE_ID
+
+__all__ = ["LockstepSync", "sync_point"]
+
+log = logging.getLogger("sim_bridge.vehicle")
 
 
 class LockstepSync:
@@ -106,3 +122,64 @@ class LockstepSync:
         if self.had_answer:
             d = min(d, self._last_answer_wall + self.timeout_s)
         return max(d, wall)
+
+
+def sync_point(v) -> None:
+    """One sync point of ``v`` (a ``VehicleServer`` in lockstep) at its current sim time (see the module docstring)."""
+    sim = v.sim
+    sched = v.scheduler
+    ep = v.endpoint
+    downlink = v.downlink
+    t_ns = sim.t_ns
+    ep.begin_batch()
+    if sched.next_due_other_ns <= t_ns:
+        for mid in sched.pop_due(t_ns, exclude=SYNC_MESSAGE_ID):
+            downlink.send_stream(mid)
+    if v.autopilot.events:
+        downlink.flush_events()
+    sched.mark_emitted(SYNC_MESSAGE_ID, t_ns)
+    t_ms = t_ns // 1_000_000
+    messages = v.messages
+    ep.send(messages.lk_seq(t_ms))
+    ep.send(messages.attitude())
+    ep.flush()
+    sync = v.sync
+    sync.begin(t_ms, time.monotonic())
+    if not sync.realtime:
+        _await_answer(v, sync, t_ms)
+
+
+def _await_answer(v, sync: LockstepSync, t_ms: int) -> None:
+    """Handle incoming messages until the pending sync point is answered, re-sending it when due."""
+    ep = v.endpoint
+    messages = v.messages
+    handle = v.handlers.handle
+    stop = v.stop_event
+    wait_and_poll = ep.wait_and_poll
+    timeout = min(0.05, v.cfg.lockstep.resend_s)
+    while True:
+        for m in wait_and_poll(timeout):
+            handle(m)
+        if not sync.waiting:
+            return
+        now = time.monotonic()
+        if stop.is_set():
+            return
+        if sync.check_timeout(now):
+            log.warning("lockstep: no answer for %.2f s at T = %d ms; running in real time until answers resume",
+                        v.cfg.lockstep.timeout_s, t_ms)
+            v.pacer.restart(now, v.sim.steps)
+            return
+        if sync.resend_due(now):
+            ep.begin_batch()
+            if not sync.had_answer:
+                # Until a client first answers, the re-sent sync carries a HEARTBEAT (a client that waits for one
+                # before answering can start). In the sync's datagram, not on a wall clock of its own: a wall-clock
+                # heartbeat would reach the client at a wall-timed sim time with the armed / mode state it acts on,
+                # and the flight would no longer be deterministic (found by the fault campaign); after the first
+                # answer the heartbeat stream is the scheduled one, in sim time.
+                ep.send(messages.heartbeat())
+            ep.send(messages.lk_seq(t_ms))
+            ep.send(messages.attitude())
+            ep.flush()
+        timeout = min(sync.next_wall_deadline(now), now + 0.05) - now

@@ -1,6 +1,6 @@
 """The parameter protocol (PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET) with each autopilot's replies.
 
-Split out of ``sim_bridge.vehicle_main``. What each real autopilot does:
+One of the handler sets of ``sim_bridge.vehicle_main.VehicleServer``. What each real autopilot does:
 
 - PARAM_REQUEST_LIST: every parameter as PARAM_VALUE with its index and the count (both).
 - PARAM_REQUEST_READ of an unknown parameter: nothing from either (PX4 ``src/modules/mavlink/
@@ -58,14 +58,14 @@ class ParamProtocol:
                                             p.index(name))
 
     def on_request_list(self, m) -> None:
-        if not self._v._for_us(m):
+        if not self._v.for_us(m):
             return
         send = self._v.endpoint.send
         for name in self._v.params.names:
             send(self.value_message(name))
 
     def on_request_read(self, m) -> None:
-        if not self._v._for_us(m):
+        if not self._v.for_us(m):
             return
         params = self._v.params
         if m.param_index >= 0:
@@ -81,7 +81,7 @@ class ParamProtocol:
 
     def on_set(self, m) -> None:
         v = self._v
-        if not v._for_us(m):
+        if not v.for_us(m):
             return
         params = v.params
         name = param_id(m.param_id)

@@ -1,6 +1,6 @@
 """The simulated vehicle's outgoing telemetry messages, built from its state (one builder per MAVLink message).
 
-Split out of ``sim_bridge.vehicle_main`` (behaviour unchanged): ``TelemetryMessages(vehicle)`` reads the vehicle's
+``TelemetryMessages(vehicle)`` (the telemetry encoding of ``sim_bridge.vehicle_main.VehicleServer``) reads the vehicle's
 simulation (``vehicle.sim``), its current autopilot (``vehicle.autopilot``, replaced by a reboot), its mocap and
 its MAVLink encoder, and returns pymavlink message objects the vehicle sends. ``builders`` maps the id of every
 message that can be streamed to its builder (``STREAM_IDS`` gives their names and configuration keys).

@@ -1,7 +1,7 @@
 """One lockstep flight in this process with the wires in memory: the campaign's fast flight.
 
 The same pieces as ``tools.demo`` / ``tools.faults.fly_faulted`` fly, built from the same settings: the vehicle is
-``sim_bridge.vehicle_main.SimVehicle`` (its autopilot, physics, telemetry, lockstep handshake and mocap emulator)
+``sim_bridge.vehicle_main.VehicleServer`` (its autopilot, physics, telemetry, lockstep handshake and mocap emulator)
 on a thread of its own, the loop is ``offboard.fly.run`` (estimator, command pipeline, failsafes, state machine,
 flight log). Only the transports change: MAVLink datagrams, still packed, signed and parsed by pymavlink, travel
 through an ``interfaces.memory_channel.DatagramPipe`` (``sim_bridge.memory_link`` / ``offboard.memory_transport``,
@@ -95,7 +95,7 @@ def fly_memory(cfg: OffboardConfig, vehicle_settings: dict, *, mission, log_path
     from offboard.memory_transport import MemoryTransport
     from sim_bridge.config import config_from_mapping
     from sim_bridge.memory_link import MemoryLink
-    from sim_bridge.vehicle_main import SimVehicle
+    from sim_bridge.vehicle_main import VehicleServer
 
     if not cfg.lockstep:
         raise ValueError("an in-memory flight runs in lockstep (cfg.lockstep = true)")
@@ -116,7 +116,7 @@ def fly_memory(cfg: OffboardConfig, vehicle_settings: dict, *, mission, log_path
     with contextlib.ExitStack() as stack:
         stack.callback(pipe.close)
         lines = stack.enter_context(_vehicle_log())
-        vehicle = SimVehicle(vcfg, stop_event=stop, main_link=MemoryLink(pipe.vehicle), session=bus)
+        vehicle = VehicleServer(vcfg, stop_event=stop, main_link=MemoryLink(pipe.vehicle), session=bus)
         stack.callback(vehicle.close)
         t0 = time.perf_counter()
         pipe.drive(pipe.vehicle, vehicle.run_forever)

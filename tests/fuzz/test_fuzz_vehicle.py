@@ -1,6 +1,6 @@
 """Fuzzing the simulated vehicle's MAVLink endpoint over real UDP (issue 6, item 3b).
 
-The vehicle runs in this process (``SimVehicle``, real time, hovering in OFFBOARD so hostile setpoints reach its
+The vehicle runs in this process (``VehicleServer``, real time, hovering in OFFBOARD so hostile setpoints reach its
 autopilot), and a plain UDP socket it sends its telemetry to plays a hostile ground station: junk bytes, truncated
 and bit-flipped frames, and well-formed SET_ATTITUDE_TARGET / COMMAND_LONG / COMMAND_INT / SET_MODE / PARAM_* /
 TIMESYNC frames with NaN, inf, huge and random-bit values and wrong target ids. Afterwards the vehicle must still
@@ -18,7 +18,7 @@ import pytest
 from interfaces.mavlink import mavlink as M
 from sim_bridge.config import VehicleConfig
 from sim_bridge.setpoints import decode_attitude_target
-from sim_bridge.vehicle_main import SimVehicle
+from sim_bridge.vehicle_main import VehicleServer
 from tests.conftest import free_tcp_port
 from tools.fuzz import KNOWN_VEHICLE_CRASHES, send_udp, vehicle_corpus
 
@@ -119,7 +119,7 @@ def test_vehicle_survives_hostile_udp_and_counts_what_it_refuses(ground):
     inputs = list(vehicle_corpus(SEED, N, avoid=frozenset(KNOWN_VEHICLE_CRASHES)))
     wrong, refused = expected_rejects(inputs)
     assert wrong > 100 and refused > 100
-    with SimVehicle(vehicle_cfg(ground.port)) as v:
+    with VehicleServer(vehicle_cfg(ground.port)) as v:
         addr = v.udp_address
         assert ground.wait_for(lambda m: m.get_type() == "HEARTBEAT"), "the vehicle never spoke"
         assert answers_a_command(ground, addr)
@@ -144,9 +144,9 @@ def test_vehicle_survives_hostile_udp_and_counts_what_it_refuses(ground):
 def test_vehicle_survives_a_huge_message_interval(ground):
     """Found by the fuzzing: SET_MESSAGE_INTERVAL(ATTITUDE_TARGET, 1e12 us) is accepted; the GET_MESSAGE_INTERVAL
     that follows answered MESSAGE_INTERVAL(interval_us=1e12), which does not fit the int32 field, and the exception
-    from ``pack`` ended the vehicle loop. Fixed: intervals above 2**31 - 1 us are denied, and ``SimVehicle._handle``
+    from ``pack`` ended the vehicle loop. Fixed: intervals above 2**31 - 1 us are denied, and ``MessageHandlers.handle``
     counts any handler exception instead of dying."""
-    with SimVehicle(vehicle_cfg(ground.port)) as v:
+    with VehicleServer(vehicle_cfg(ground.port)) as v:
         addr = v.udp_address
         assert answers_a_command(ground, addr)
         mid = float(M.MAVLINK_MSG_ID_ATTITUDE_TARGET)

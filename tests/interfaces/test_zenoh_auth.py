@@ -23,7 +23,7 @@ from interfaces.pose_wire import PoseSample, encode_pose, pose_key
 from interfaces.zenoh_session import open_session
 from offboard.mocap_input import MocapInput
 from sim_bridge.config import VehicleConfig
-from sim_bridge.vehicle_main import SimVehicle
+from sim_bridge.vehicle_main import VehicleServer
 from tests.conftest import free_tcp_port, free_udp_port
 
 BODY = "authbody"
@@ -71,7 +71,7 @@ def vehicle_config(zenoh_listen: str, zenoh_config_file: str) -> VehicleConfig:
 
 def test_mocap_stream_with_user_password_reaches_only_authenticated_clients(auth):
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    with SimVehicle(vehicle_config(endpoint, auth["vehicle"])), \
+    with VehicleServer(vehicle_config(endpoint, auth["vehicle"])), \
             open_session(connect=[endpoint], config_file=auth["good"]) as good_s, \
             open_session(connect=[endpoint], config_file=auth["wrong"]) as wrong_s, \
             open_session(connect=[endpoint], config_file=auth["none"]) as none_s, \

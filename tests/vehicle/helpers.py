@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from interfaces.frames import quat_from_euler
 from interfaces.mavlink import mavlink, mavutil
 from sim_bridge.config import VehicleConfig
-from sim_bridge.vehicle_main import SimVehicle
+from sim_bridge.vehicle_main import VehicleServer
 from tests.conftest import free_tcp_port, free_udp_port
 
 M = mavlink
@@ -187,8 +187,8 @@ class LockstepDriver:
                 return
 
 
-def start_vehicle(cfg: VehicleConfig) -> SimVehicle:
-    return SimVehicle(cfg).start()
+def start_vehicle(cfg: VehicleConfig) -> VehicleServer:
+    return VehicleServer(cfg).start()
 
 
 def hover_thrust_for(theta: float, hover: float = 0.5) -> float:

@@ -11,7 +11,7 @@ from interfaces.frames import quat_from_euler
 from sim_bridge.ap_attitude import AttitudeTargetShaper, angle_boost, sqrt_controller
 from sim_bridge.config import SimConfig, VehicleConfig
 from sim_bridge.setpoints import decode_attitude_target
-from sim_bridge.vehicle_sim import VehicleSim
+from sim_bridge.vehicle_model import VehicleModel
 
 ACCEL_P_MAX = math.radians(1100.0)  # ATC_ACCEL_P_MAX default 110000 cdeg/s^2 (AC_ATTITUDE_CONTROL_ACCEL_RP_MAX_DEFAULT)
 
@@ -27,12 +27,12 @@ def _rates(rate, thrust):
     return decode_attitude_target(0, 128, (1, 0, 0, 0), 0.0, rate, 0.0, thrust, "ardupilot")
 
 
-def _sim(params=(), z=10.0) -> VehicleSim:
-    return VehicleSim(VehicleConfig(autopilot="ardupilot", params=(("GUID_OPTIONS", 8), *params),
+def _sim(params=(), z=10.0) -> VehicleModel:
+    return VehicleModel(VehicleConfig(autopilot="ardupilot", params=(("GUID_OPTIONS", 8), *params),
                                     sim=SimConfig(initial_state=(0, 0, z, 0, 0, 0), start_in_offboard=True)))
 
 
-def _run(v: VehicleSim, seconds: float, sp=None, every: int = 4) -> None:
+def _run(v: VehicleModel, seconds: float, sp=None, every: int = 4) -> None:
     for k in range(round(seconds / v.dt)):
         if sp is not None and k % every == 0:
             v.autopilot.on_setpoint(v.t, sp)

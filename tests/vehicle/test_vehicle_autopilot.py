@@ -1,4 +1,4 @@
-"""The emulated autopilot without I/O (``VehicleSim``): mode rules, failsafe actions, auto-disarm, thrust semantics,
+"""The emulated autopilot without I/O (``VehicleModel``): mode rules, failsafe actions, auto-disarm, thrust semantics,
 sensor realism. Time is the simulated clock; setpoints are fed as the MAVLink side would after decoding."""
 
 from __future__ import annotations
@@ -12,14 +12,14 @@ from interfaces.mavlink import mavlink as M
 from sim_bridge.config import SimConfig, VehicleConfig
 from sim_bridge.sensors import SensorParams
 from sim_bridge.setpoints import decode_attitude_target
-from sim_bridge.vehicle_sim import VehicleSim
+from sim_bridge.vehicle_model import VehicleModel
 
 
 def sp(theta: float = 0.0, thrust: float = 0.5):
     return decode_attitude_target(0, 7, quat_from_euler(0.0, theta, 0.0), 0.0, 0.0, 0.0, thrust)
 
 
-def run(v: VehicleSim, seconds: float, setpoint=None, every: int = 4) -> None:
+def run(v: VehicleModel, seconds: float, setpoint=None, every: int = 4) -> None:
     ap = v.autopilot
     for k in range(round(seconds / v.dt)):
         if setpoint is not None and k % every == 0:
@@ -31,8 +31,8 @@ def cfg(autopilot="px4", params=(), **kw) -> VehicleConfig:
     return VehicleConfig(autopilot=autopilot, params=params, **kw)
 
 
-def in_air(autopilot="px4", params=(), z=5.0, **kw) -> VehicleSim:
-    return VehicleSim(
+def in_air(autopilot="px4", params=(), z=5.0, **kw) -> VehicleModel:
+    return VehicleModel(
         cfg(autopilot, params, sim=SimConfig(initial_state=(0, 0, z, 0, 0, 0), start_in_offboard=True), **kw)
     )
 
@@ -42,7 +42,7 @@ def test_px4_mode_changes_follow_user_mode_intention():
     setpoint: the real SIH SITL's transcript says ACCEPTED); armed, OFFBOARD must be able to run, i.e. an
     offboard_control_mode younger than COM_OF_LOSS_T (OffboardChecks::checkAndReport): no minimum streaming time.
     Arming in OFFBOARD needs the signal too (a mode requirement). (This vehicle used to require 1 s of stream.)"""
-    v = VehicleSim(cfg())
+    v = VehicleModel(cfg())
     ap = v.autopilot
     assert ap.command_mode(v.t, "OFFBOARD", 1) == M.MAV_RESULT_ACCEPTED  # disarmed, no setpoint ever
     assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_TEMPORARILY_REJECTED
@@ -99,7 +99,7 @@ def test_px4_land_descends_levels_and_disarms():
 def test_px4_preflight_auto_disarm():
     """Commander::handleAutoDisarm: not taken off since arming -> disarm after COM_SPOOLUP_TIME (1 s) +
     COM_DISARM_PRFLT."""
-    v = VehicleSim(cfg(params=(("COM_DISARM_PRFLT", 2.0),)))
+    v = VehicleModel(cfg(params=(("COM_DISARM_PRFLT", 2.0),)))
     ap = v.autopilot
     assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_ACCEPTED
     run(v, 2.9)
@@ -109,7 +109,7 @@ def test_px4_preflight_auto_disarm():
 
 
 def test_ardupilot_setpoints_outside_guided_are_ignored_and_timeout_levels():
-    v = VehicleSim(cfg("ardupilot", params=(("GUID_OPTIONS", 8), ("GUID_TIMEOUT", 0.5))))
+    v = VehicleModel(cfg("ardupilot", params=(("GUID_OPTIONS", 8), ("GUID_TIMEOUT", 0.5))))
     ap = v.autopilot
     run(v, 0.2, sp(0.0, 0.9))
     assert ap.setpoint is None, "not in a guided mode"
@@ -144,7 +144,7 @@ def test_ardupilot_invalid_setpoint_keeps_the_previous_one_until_the_timeout():
 
 
 def test_ardupilot_disarm_delay_on_the_ground():
-    v = VehicleSim(cfg("ardupilot", params=(("DISARM_DELAY", 2),)))
+    v = VehicleModel(cfg("ardupilot", params=(("DISARM_DELAY", 2),)))
     ap = v.autopilot
     ap.command_mode(v.t, "ALT_HOLD", 1)
     assert ap.command_arm(v.t, True, 0.0, True) == M.MAV_RESULT_ACCEPTED
@@ -160,7 +160,7 @@ def test_hover_thrust_mismatch():
         airframe=VehicleConfig().airframe.__class__(hover_thrust=0.6),
         sim=SimConfig(initial_state=(0, 0, 20, 0, 0, 0), start_in_offboard=True),
     )
-    v = VehicleSim(c)
+    v = VehicleModel(c)
     run(v, 1.0, sp(0.0, 0.5))
     assert v.airframe.zd < -1.0, "0.5 is below the true hover thrust"
     v.autopilot.command_mode(v.t, "ALT_HOLD", 1)

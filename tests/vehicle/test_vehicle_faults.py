@@ -1,5 +1,5 @@
 """Fault options of the simulated vehicle (issue 6): config validation, the weak motor and inertia error in the
-plant / attitude loop, and the autopilot reboot mid-flight (pure ``VehicleSim``, then over real UDP in lockstep)."""
+plant / attitude loop, and the autopilot reboot mid-flight (pure ``VehicleModel``, then over real UDP in lockstep)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from sim_bridge.airframe import Airframe
 from sim_bridge.config import AirframeConfig, MocapConfig, SimConfig, VehicleConfig, config_from_mapping
 from sim_bridge.plant import Plant, PlantParams
-from sim_bridge.vehicle_sim import VehicleSim
+from sim_bridge.vehicle_model import VehicleModel
 from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 
@@ -97,10 +97,10 @@ def test_weak_front_motor_delivers_its_fraction_and_pitches_the_nose_down():
         PlantParams(motor_efficiency=(0.0, 1.0))
 
 
-def _hover_sim(t_s: float, **airframe) -> VehicleSim:
+def _hover_sim(t_s: float, **airframe) -> VehicleModel:
     cfg = VehicleConfig().with_overrides(
         airframe=airframe, sim={"initial_state": (0.0, 0.0, 1.0, 0.0, 0.0, 0.0), "start_in_offboard": True})
-    sim = VehicleSim(cfg)
+    sim = VehicleModel(cfg)
     for _ in range(round(t_s / sim.dt)):
         sim.step()
     return sim
@@ -122,7 +122,7 @@ def _pitch_step(airframe: dict, t_s: float = 0.4) -> list[float]:
     # SIH's angular damping (drag_kdw, absolute N m s) would act differently on each inertia: off here
     cfg = VehicleConfig().with_overrides(airframe={"drag_kdw": 0.0, **airframe},
                                          attitude_control={"rate_i_per_s2": 0.0})
-    sim = VehicleSim(cfg)
+    sim = VehicleModel(cfg)
     ctrl, af = sim.controller, sim.airframe
     af.z, af.on_ground = 10.0, False
     out = []
@@ -148,7 +148,7 @@ def test_inertia_error_is_hidden_by_a_tuned_autopilot_and_slows_an_untuned_one()
 def test_vehicle_sim_power_off_drops_and_boot_starts_afresh():
     cfg = VehicleConfig().with_overrides(sim={"initial_state": (0.0, 0.0, 1.0, 0.0, 0.0, 0.0),
                                               "start_in_offboard": True})
-    sim = VehicleSim(cfg)
+    sim = VehicleModel(cfg)
     for _ in range(500):
         sim.step()
     assert sim.autopilot.armed and sim.airframe.z > 0.9

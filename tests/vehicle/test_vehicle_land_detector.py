@@ -12,7 +12,7 @@ from interfaces.frames import quat_from_euler
 from sim_bridge.config import VehicleConfig
 from sim_bridge.land_detector import ArduCopterLandDetector, Hysteresis, Px4LandDetector
 from sim_bridge.setpoints import decode_attitude_target
-from sim_bridge.vehicle_sim import VehicleSim
+from sim_bridge.vehicle_model import VehicleModel
 from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 PX4_P = {"MPC_THR_MIN": 0.12, "MPC_THR_HOVER": 0.5, "MPC_MANTHR_MIN": 0.08, "LNDMC_Z_VEL_MAX": 0.25,
@@ -23,7 +23,7 @@ def _sp(thrust: float, flavour: str):
     return decode_attitude_target(0, 7, quat_from_euler(0.0, 0.0, 0.0), 0, 0, 0, thrust, flavour)
 
 
-def _run(v: VehicleSim, seconds: float, thrust: float | None) -> list[bool]:
+def _run(v: VehicleModel, seconds: float, thrust: float | None) -> list[bool]:
     ap = v.autopilot
     sp = None if thrust is None else _sp(thrust, v.flavour.name)
     seen = []
@@ -35,10 +35,10 @@ def _run(v: VehicleSim, seconds: float, thrust: float | None) -> list[bool]:
     return seen
 
 
-def _armed_in_offboard(autopilot: str, **kw) -> VehicleSim:
+def _armed_in_offboard(autopilot: str, **kw) -> VehicleModel:
     params = (("GUID_OPTIONS", 8), ("DISARM_DELAY", 0)) if autopilot == "ardupilot" else ()
     params = params + tuple(kw.pop("params", ()))
-    v = VehicleSim(VehicleConfig().with_overrides(autopilot=autopilot, params=params, **kw))
+    v = VehicleModel(VehicleConfig().with_overrides(autopilot=autopilot, params=params, **kw))
     ap = v.autopilot
     _run(v, 1.2, 0.0)
     assert ap.command_mode(v.t, v.flavour.offboard_mode, 1) == M.MAV_RESULT_ACCEPTED
@@ -46,7 +46,7 @@ def _armed_in_offboard(autopilot: str, **kw) -> VehicleSim:
     return v
 
 
-def _descend_to_ground(v: VehicleSim, vz_sp: float = -0.5, hover: float = 0.367, limit_s: float = 30.0) -> None:
+def _descend_to_ground(v: VehicleModel, vz_sp: float = -0.5, hover: float = 0.367, limit_s: float = 30.0) -> None:
     """A gentle climb-rate hold on the truth (thrust-as-thrust) until the vehicle rests on the ground."""
     ap = v.autopilot
     for k in range(round(limit_s / v.dt)):

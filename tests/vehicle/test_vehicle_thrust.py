@@ -11,16 +11,16 @@ from interfaces.frames import quat_from_euler
 from sim_bridge.config import SimConfig, VehicleConfig
 from sim_bridge.setpoints import decode_attitude_target
 from sim_bridge.thrust_curve import MotorCurve, ardupilot_actuator, ardupilot_thrust, px4_actuator
-from sim_bridge.vehicle_sim import VehicleSim
+from sim_bridge.vehicle_model import VehicleModel
 
 
 def _sp(thrust: float, theta: float = 0.0):
     return decode_attitude_target(0, 7, quat_from_euler(0.0, theta, 0.0), 0.0, 0.0, 0.0, thrust)
 
 
-def _hover_sim(autopilot: str, thrust: float, seconds: float = 2.0, **cfg) -> VehicleSim:
+def _hover_sim(autopilot: str, thrust: float, seconds: float = 2.0, **cfg) -> VehicleModel:
     params = (("GUID_OPTIONS", 8),) if autopilot == "ardupilot" else ()
-    v = VehicleSim(VehicleConfig(autopilot=autopilot, params=params + tuple(cfg.pop("params", ())),
+    v = VehicleModel(VehicleConfig(autopilot=autopilot, params=params + tuple(cfg.pop("params", ())),
                                  sim=SimConfig(initial_state=(0, 0, 20.0, 0, 0, 0), start_in_offboard=True), **cfg))
     sp = _sp(thrust)
     for k in range(round(seconds / v.dt)):

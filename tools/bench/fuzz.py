@@ -6,7 +6,7 @@ The same seeded corpora as ``tests/fuzz`` (``tools.fuzz``), only more of them:
    every expectation checked per datagram (see ``tools.fuzz``);
 2. offboard link, real UDP: ``--udp`` datagrams to a listening link, paced so the loopback buffer never overflows;
    the counts must equal the in-process counts of the same datagrams;
-3. simulated vehicle, real UDP: ``--vehicle`` hostile datagrams into a ``SimVehicle`` hovering in OFFBOARD, then a
+3. simulated vehicle, real UDP: ``--vehicle`` hostile datagrams into a ``VehicleServer`` hovering in OFFBOARD, then a
    command it must still answer (known vehicle crashes are left out unless ``--include-known-crashes``);
 4. mocap input, real Zenoh: ``--mocap`` hostile pose payloads into a ``MocapInput``.
 
@@ -103,7 +103,7 @@ def bench_link_udp(n: int, seed: int) -> dict:
 def bench_vehicle(n: int, seed: int, include_known: bool) -> dict:
     from interfaces.mavlink import mavlink as M
     from sim_bridge.config import VehicleConfig
-    from sim_bridge.vehicle_main import SimVehicle
+    from sim_bridge.vehicle_main import VehicleServer
 
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
@@ -140,7 +140,7 @@ def bench_vehicle(n: int, seed: int, include_known: bool) -> dict:
 
     error = None
     try:
-        v = SimVehicle(cfg).start()
+        v = VehicleServer(cfg).start()
         try:
             addr = v.udp_address
             before = v.stats()

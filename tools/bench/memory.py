@@ -5,7 +5,7 @@
    process (everything runs in it: vehicle, loop, log writer), sim time, and sim s per CPU s (the real-time factor one
    core gives; the issue's target is 100).
 2. Same-run floors: what the flight cannot do without, timed alone on the flight's own counts: the vehicle's
-   physics (``VehicleSim.step``, airborne, every step of the flight) and pymavlink packing + decoding every MAVLink
+   physics (``VehicleModel.step``, airborne, every step of the flight) and pymavlink packing + decoding every MAVLink
    message the flight exchanged (ATTITUDE-sized frames). Their sum bounds the real-time factor of any transport that
    keeps the simulated vehicle and pymavlink.
 3. ``--udp``: the same flight over UDP + Zenoh (vehicle process, loopback), CPU of both processes.
@@ -56,7 +56,7 @@ def _median(runs: list[dict]) -> dict:
 
 
 def _physics_floor(steps: int, autopilot: str) -> float:
-    """CPU seconds of ``steps`` airborne ``VehicleSim.step`` calls (``pvtol bench vehicle``'s measurement)."""
+    """CPU seconds of ``steps`` airborne ``VehicleModel.step`` calls (``pvtol bench vehicle``'s measurement)."""
     from tools.bench.vehicle import _bench_physics
 
     return _bench_physics(min(steps, 50_000), 100, autopilot)["vehicle_step"]["median_us"] * 1e-6 * steps

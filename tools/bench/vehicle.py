@@ -1,6 +1,6 @@
 """Simulated vehicle cost: physics steps/s, telemetry messages/s, lockstep sim s per wall s with a trivial client.
 
-1. Physics, no I/O: ``Airframe.step`` (the inlined plant + ground contact) and ``VehicleSim.step`` (autopilot,
+1. Physics, no I/O: ``Airframe.step`` (the inlined plant + ground contact) and ``VehicleModel.step`` (autopilot,
    attitude controller, airframe, estimator, battery), airborne in OFFBOARD with a setpoint every 4 steps, timed in
    batches with ``perf_counter_ns`` (median and p99 per step). Same-run baseline: the reference
    ``sim_bridge.plant.Plant.step`` on the same inputs.
@@ -82,7 +82,7 @@ def _bench_physics(steps: int, batch: int, autopilot: str) -> dict:
     from sim_bridge.config import SimConfig, VehicleConfig
     from sim_bridge.plant import Plant
     from sim_bridge.setpoints import decode_attitude_target
-    from sim_bridge.vehicle_sim import VehicleSim
+    from sim_bridge.vehicle_model import VehicleModel
 
     cfg = VehicleConfig(autopilot=autopilot, sim=SimConfig(initial_state=(0, 0, 1e4, 0, 0, 0), start_in_offboard=True))
     if autopilot == "ardupilot":
@@ -105,7 +105,7 @@ def _bench_physics(steps: int, batch: int, autopilot: str) -> dict:
 
     af = Airframe(pp, cfg.true_airframe.hover_thrust, (0, 0, 1e4, 0, 0, 0), (hover, hover))
     plant = Plant(pp, (0, 0, 1e4, 0, 0, 0), motor_forces=(hover, hover))
-    sim = VehicleSim(cfg)
+    sim = VehicleModel(cfg)
     sp = decode_attitude_target(0, 7, (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.505)
     ap = sim.autopilot
     counter = [0]
@@ -142,7 +142,7 @@ def _bench_telemetry(messages: int, autopilot: str) -> dict:
     from interfaces.mavlink import mavlink
     from sim_bridge.config import VehicleConfig
     from sim_bridge.streams import boot_rates_hz
-    from sim_bridge.vehicle_main import STREAM_IDS, SimVehicle
+    from sim_bridge.vehicle_main import STREAM_IDS, VehicleServer
 
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.bind(("127.0.0.1", 0))
@@ -150,7 +150,7 @@ def _bench_telemetry(messages: int, autopilot: str) -> dict:
     cfg = VehicleConfig(autopilot=autopilot).with_overrides(
         mavlink={"connstr": f"udpout:127.0.0.1:{sink_port}", "udp_local_port": 0}, mocap={"enabled": False}
     )
-    v = SimVehicle(cfg)
+    v = VehicleServer(cfg)
     clock = time.perf_counter_ns
     per = {}
     try:
@@ -159,7 +159,7 @@ def _bench_telemetry(messages: int, autopilot: str) -> dict:
         total_ns = 0
         total_n = 0
         for _key, (mid, name) in STREAM_IDS.items():
-            build = v._builders[mid]
+            build = v.messages.builders[mid]
             if build() is None:
                 continue  # nothing to send in this state (HOME_POSITION without a home, ...)
             samples = []
@@ -436,7 +436,7 @@ def format_table(r: dict) -> str:
     ]
     for key, label in (
         ("airframe_step", "Airframe.step (plant+ground)"),
-        ("vehicle_step", "VehicleSim.step (all)"),
+        ("vehicle_step", "VehicleModel.step (all)"),
         ("plant_step_reference", "Plant.step (reference)"),
     ):
         s = ph[key]

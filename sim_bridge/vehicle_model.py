@@ -1,9 +1,14 @@
-"""The simulated vehicle without any I/O: airframe + emulated autopilot + attitude controller + sensors + battery.
+"""The simulated vehicle as a model, without any I/O: airframe + emulated autopilot + attitude controller + sensors +
+battery.
 
-``VehicleSim.step()`` advances one physics step on the vehicle's own clock (integer nanoseconds since boot,
+The pair: ``VehicleModel`` (here) is what the vehicle *is* (physics and autopilot, stepped by whoever holds it, no
+sockets, no clock); ``sim_bridge.vehicle_main.VehicleServer`` is that model *on the wire* (MAVLink and mocap
+servers, real-time pacing or lockstep, faults). Tests and benchmarks that need no wire step a ``VehicleModel``.
+
+``VehicleModel.step()`` advances one physics step on the vehicle's own clock (integer nanoseconds since boot,
 ``t_ns``), in this order: the autopilot's demand from the current estimate, the attitude controller, the motors and
 the airframe (ground contact included), the battery, then the new estimate (what the next step controls on and
-what telemetry reports). The MAVLink and Zenoh side (``sim_bridge.vehicle_main``) calls it and reads the views.
+what telemetry reports). ``VehicleServer`` calls it and reads the views.
 
 Vehicle 3D pose for telemetry and mocap (DESIGN.md): the PVTOL's ``x`` runs along a flight line of heading
 ``psi_line`` (0 = north), lateral offset 0, yaw = ``psi_line``, roll 0, pitch = ``theta``.
@@ -21,7 +26,7 @@ from sim_bridge.config import VehicleConfig
 from sim_bridge.flavours import flavour_by_name
 from sim_bridge.sensors import AttitudeEstimator, Battery, DelayLine
 
-__all__ = ["VehicleSim", "TelemetryView"]
+__all__ = ["VehicleModel", "TelemetryView"]
 
 _BATTERY_EVERY = 10
 """The battery integrates every 10 physics steps (100 Hz at the default rate): it changes over minutes."""
@@ -46,7 +51,7 @@ class TelemetryView:
         self.on_ground = on_ground
 
 
-class VehicleSim:
+class VehicleModel:
     def __init__(self, cfg: VehicleConfig) -> None:
         self.cfg = cfg
         self.flavour = flavour_by_name(cfg.autopilot)
