@@ -1,4 +1,4 @@
-"""The vehicle's in-memory main link: a ``sim_bridge.mavlink_endpoint.Link`` on one end of an
+"""The vehicle's in-memory main link: a ``sim_bridge.mavlink_links.Link`` on one end of an
 ``interfaces.memory_channel.DatagramPipe`` (campaign flights in one process, ``tools.memory_flight``).
 
 To the endpoint it is the answering UDP link: datagrams in and out (each whole MAVLink 2 frames that pymavlink
@@ -9,7 +9,7 @@ It has one peer, the offboard loop, and no address or file descriptor.
 from __future__ import annotations
 
 from interfaces.memory_channel import PipeEnd
-from sim_bridge.mavlink_endpoint import Link
+from sim_bridge.mavlink_links import Link
 
 __all__ = ["MemoryLink"]
 
