@@ -228,18 +228,17 @@ class Autopilot(AutopilotState):
             self._ap_vz_sp = vz_sp
             if self.landed and vz_sp > 0.0:
                 self._ap_take_off()
-        if on_ground and vz_sp <= 0.0:
-            self._vel.reset()
-            d.thrust = 0.0
-            return d
-        d.thrust = self._vel.thrust(vz_sp, zdot, theta, self._hover, dt)
-        return d
+        return self._climb_rate(d, dt, zdot, theta, on_ground, vz_sp)
 
     def _hold(self, d: Demand, dt: float, zdot: float, theta: float, on_ground: bool, vz_sp: float) -> Demand:
         d.use_rate = False
         d.theta_sp = 0.0
         self._ap_climb = True
         self._ap_vz_sp = vz_sp
+        return self._climb_rate(d, dt, zdot, theta, on_ground, vz_sp)
+
+    def _climb_rate(self, d: Demand, dt: float, zdot: float, theta: float, on_ground: bool, vz_sp: float) -> Demand:
+        """The thrust of the climb-rate loop for ``vz_sp`` (up) [m/s]; idle on the ground unless climbing."""
         if on_ground and vz_sp <= 0.0:
             self._vel.reset()
             d.thrust = 0.0

@@ -76,17 +76,7 @@ class Link:
             if self._timed:
                 self.sock.settimeout(0.0)
                 self._timed = False
-            try:
-                data, addr = self.sock.recvfrom(_UDP_MAX)
-            except BlockingIOError:
-                return None
-            except OSError as exc:
-                if exc.errno in (errno.ECONNREFUSED, errno.EAGAIN, errno.EWOULDBLOCK):
-                    return None
-                raise
-            if addr != self.dest:
-                self._peer(addr)
-            return data
+            return self._recv()
         conn = self.conn
         try:
             data = conn.recv(4096)
@@ -108,11 +98,14 @@ class Link:
 
     def read_blocking(self, timeout_s: float) -> bytes | None:
         """(answering UDP link) One datagram, waiting at most ``timeout_s``; None on timeout."""
-        sock = self.sock
-        sock.settimeout(timeout_s if timeout_s > 0.0 else 0.0)
+        self.sock.settimeout(timeout_s if timeout_s > 0.0 else 0.0)
         self._timed = True
+        return self._recv()
+
+    def _recv(self) -> bytes | None:
+        """One datagram from the answering UDP socket (its timeout as set), noting its sender; None if none came."""
         try:
-            data, addr = sock.recvfrom(_UDP_MAX)
+            data, addr = self.sock.recvfrom(_UDP_MAX)
         except (TimeoutError, BlockingIOError):
             return None
         except OSError as exc:
