@@ -42,6 +42,7 @@ from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
+from interfaces.lockstep_wire import LK_POSE_SEQ_NAME, LK_POSE_SEQ_NAMES
 from interfaces.mavlink import mavlink as M
 
 KINDS = ("valid", "hostile", "wrong_target", "other_system", "other_component", "truncated", "bitflip", "random",
@@ -119,7 +120,7 @@ def valid_telemetry(rng: random.Random, our_system: int = 1, our_component: int 
                                              rng.choice((M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32)),
                                              1000, rng.randrange(1000))
     if k == 8:
-        return M.MAVLink_named_value_int_message(t, b"lk_pose_seq", rng.randrange(-1, 2**31))
+        return M.MAVLink_named_value_int_message(t, LK_POSE_SEQ_NAME.encode(), rng.randrange(-1, 2**31))
     if k == 9:
         return M.MAVLink_timesync_message(rng.randrange(1, 2**62), rng.randrange(1, 2**62))  # an answer, not ours
     return M.MAVLink_sys_status_message(0, 0, 0, 500, 12000, -1, 80, 0, 0, 0, 0, 0, 0)
@@ -168,7 +169,7 @@ def hostile_telemetry(rng: random.Random) -> tuple[object, str]:
         name = bytes(rng.randrange(1, 256) for _ in range(rng.randrange(1, 17)))
         return M.MAVLink_param_value_message(name, _hostile(rng), rng.randrange(256), rng.randrange(2**16),
                                              rng.randrange(2**16)), "rx_messages"
-    return M.MAVLink_named_value_int_message(t, rng.choice((b"lk_pose_seq", b"lk_pose_se")),
+    return M.MAVLink_named_value_int_message(t, rng.choice(tuple(n.encode() for n in LK_POSE_SEQ_NAMES)),
                                              rng.choice((-(2**31), 2**31 - 1, -1, 0))), "rx_messages"
 
 
