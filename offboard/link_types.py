@@ -1,5 +1,5 @@
 """What the vehicle link hands out and counts: errors, telemetry records, counters, the snapshot, command and
-parameter results, and the value checks applied before a record reaches the snapshot (``offboard.mavlink_link``).
+parameter results (``offboard.mavlink_link`` and its parts, ``offboard.link_*``).
 
 Plain data and pure functions, no I/O: split from the link so each of its parts can be read by name.
 """
@@ -7,23 +7,9 @@ Plain data and pure functions, no I/O: split from the link so each of its parts 
 from __future__ import annotations
 
 import enum
-import math
-from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 from interfaces.mavlink import mavlink
-
-ANGLE_LIMIT_RAD = 100.0
-"""|roll|, |pitch|, |yaw| of an accepted ATTITUDE [rad]: wrapped angles are within pi; this only refuses nonsense."""
-RATE_LIMIT_RAD_S = 1000.0
-"""|body rate| of an accepted ATTITUDE / ATTITUDE_QUATERNION [rad/s] (gyros saturate near 35-70 rad/s)."""
-POSITION_LIMIT_M = 1.0e6
-"""|x|, |y|, |z| of an accepted LOCAL_POSITION_NED [m]."""
-VELOCITY_LIMIT_M_S = 1.0e4
-"""|vx|, |vy|, |vz| of an accepted LOCAL_POSITION_NED [m/s]."""
-UNIT_QUATERNION_TOLERANCE = 1e-3
-"""Allowed | |q| - 1 | of an accepted ATTITUDE_QUATERNION (float32 on the wire stays far inside it)."""
-
 
 # --------------------------------------------------------------------------------------------------- errors
 
@@ -274,43 +260,3 @@ class RawParam:
 def command_name(command: int) -> str:
     entry = mavlink.enums.get("MAV_CMD", {}).get(command)
     return entry.name if entry is not None else f"MAV_CMD({command})"
-
-
-def payload_head(msg, n: int = 4) -> bytes:
-    """First ``n`` payload bytes of a received frame (zero-extended: MAVLink 2 trims trailing zeros)."""
-    buf = msg.get_msgbuf()
-    header = 10 if buf[0] == mavlink.PROTOCOL_MARKER_V2 else 6
-    return bytes(buf[header : header + n]).ljust(n, b"\0")
-
-
-def finite_within(limit: float, *values: float) -> bool:
-    isfinite = math.isfinite
-    return all(isfinite(v) and -limit <= v <= limit for v in values)
-
-
-def _attitude_ok(msg) -> bool:
-    return finite_within(ANGLE_LIMIT_RAD, msg.roll, msg.pitch, msg.yaw) and finite_within(
-        RATE_LIMIT_RAD_S, msg.rollspeed, msg.pitchspeed, msg.yawspeed
-    )
-
-
-def _attitude_quaternion_ok(msg) -> bool:
-    q = (msg.q1, msg.q2, msg.q3, msg.q4)
-    if not finite_within(2.0, *q) or not finite_within(RATE_LIMIT_RAD_S, msg.rollspeed, msg.pitchspeed,
-                                                         msg.yawspeed):
-        return False
-    return abs(math.sqrt(sum(v * v for v in q)) - 1.0) <= UNIT_QUATERNION_TOLERANCE
-
-
-def _local_position_ok(msg) -> bool:
-    return finite_within(POSITION_LIMIT_M, msg.x, msg.y, msg.z) and finite_within(
-        VELOCITY_LIMIT_M_S, msg.vx, msg.vy, msg.vz
-    )
-
-
-VALUE_CHECKS: dict[int, Callable[[object], bool]] = {
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: _attitude_ok,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: _attitude_quaternion_ok,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: _local_position_ok,
-}
-"""Telemetry the loop reads, validated before it reaches the snapshot (module docstring)."""

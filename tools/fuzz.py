@@ -332,9 +332,9 @@ def snapshot_problems(link) -> list[str]:
         out.append(f"mode/flavour not strings: {s.mode!r} {s.flavour!r}")
     if not all(isinstance(t.text, str) for t in s.statustexts):
         out.append("a STATUSTEXT is not a str")
-    if len(link._params) > 4096 or len(link._st_chunks) > 9 or len(link._acks) > 65536:
-        out.append(f"mailboxes grew: params {len(link._params)}, chunks {len(link._st_chunks)}, "
-                   f"acks {len(link._acks)}")
+    params, chunks, acks = len(link.params.mailbox), link.telemetry.open_statustext_chunks, len(link.commands.acks)
+    if params > 4096 or chunks > 9 or acks > 65536:
+        out.append(f"mailboxes grew: params {params}, chunks {chunks}, acks {acks}")
     if any(getattr(s.counters, k) < 0 for k in REPORT_COUNTERS):
         out.append("a counter went negative")
     return out
@@ -380,8 +380,8 @@ def fuzz_link(link, inputs, *, check_every: int = 1000, hang_s: float = 1.0,
     """
     rep = FuzzReport()
     perf_counter, thread_time = time.perf_counter, time.thread_time
-    ingest = link._ingest
-    counters = link._c
+    ingest = link.reader.ingest
+    counters = link.reader.counters
     freeze = _counter_getter(counters)
     before0 = freeze()
     t_start = time.perf_counter()

@@ -75,7 +75,7 @@ def test_fixed_seed_corpus_of_1e5_datagrams(idle_link):
     assert c["other_component"] >= rep.by_kind["other_component"]
     assert c["bad_crc"] > 0 and c["parse_errors"] > rep.by_kind["truncated"] and c["unknown_messages"] > 0
     assert sum(c[k] for k in OUTCOME_COUNTERS) >= N_BULK
-    assert idle_link._thread.is_alive() and idle_link.last_reader_error is None
+    assert idle_link.reader.alive and idle_link.last_reader_error is None
     assert rep.max_datagram_cpu_s < 1.0  # a full garbage collection on a loaded machine stays far below
 
 
@@ -110,7 +110,7 @@ def test_same_corpus_over_real_udp_counts_the_same(idle_link):
             data, _ = sock.recvfrom(65535)
             heartbeat = next((m for m in parser.parse_buffer(data) or () if m.get_type() == "HEARTBEAT"), None)
         assert heartbeat.get_srcComponent() == 191
-        assert link._thread.is_alive() and link.counters().handler_errors == 0
+        assert link.reader.alive and link.counters().handler_errors == 0
 
 
 # --------------------------------------------------------------------------------------------------- hostile values
@@ -134,9 +134,9 @@ def test_a_hostile_attitude_never_becomes_the_attitude_the_loop_reads(idle_link,
     """Finding of this fuzzing: a CRC-valid ATTITUDE with NaN angles was stored as the snapshot's attitude (it also
     kept the loop's attitude-freshness timer alive). Now it is dropped and counted; the last valid one ages."""
     link = idle_link
-    link._ingest(attitude(10), None)
+    link.reader.ingest(attitude(10), None)
     good = link.snapshot().attitude
-    link._ingest(attitude(20, **bad), None)
+    link.reader.ingest(attitude(20, **bad), None)
     s = link.snapshot()
     assert s.attitude == good
     assert s.counters.invalid_values == 1 and s.counters.rx_messages == 1
@@ -146,16 +146,16 @@ def test_a_hostile_attitude_never_becomes_the_attitude_the_loop_reads(idle_link,
 def test_non_unit_quaternions_and_nonfinite_positions_are_refused(idle_link):
     link = idle_link
     q_ok = (math.cos(0.2), 0.0, math.sin(0.2), 0.0)
-    link._ingest(pack(M.MAVLink_attitude_quaternion_message(1, *q_ok, 0, 0, 0, [0.0] * 4)), None)
-    link._ingest(pack(M.MAVLink_local_position_ned_message(1, 1.0, 2.0, -3.0, 0.1, 0.2, 0.3)), None)
+    link.reader.ingest(pack(M.MAVLink_attitude_quaternion_message(1, *q_ok, 0, 0, 0, [0.0] * 4)), None)
+    link.reader.ingest(pack(M.MAVLink_local_position_ned_message(1, 1.0, 2.0, -3.0, 0.1, 0.2, 0.3)), None)
     good_q, good_lp = link.snapshot().attitude_q, link.snapshot().local_position
     bad_quaternions = [(0.0, 0.0, 0.0, 0.0), (2.0, 0.0, 0.0, 0.0), (1.01, 0.0, 0.0, 0.0), (math.nan, 0, 0, 0),
                        (1e20, 1e20, 0.0, 0.0), (0.998, 0.0, 0.0, 0.0)]
     for q in bad_quaternions:
-        link._ingest(pack(M.MAVLink_attitude_quaternion_message(2, *q, 0, 0, 0, [0.0] * 4)), None)
-    link._ingest(pack(M.MAVLink_attitude_quaternion_message(2, *q_ok, math.nan, 0, 0, [0.0] * 4)), None)
+        link.reader.ingest(pack(M.MAVLink_attitude_quaternion_message(2, *q, 0, 0, 0, [0.0] * 4)), None)
+    link.reader.ingest(pack(M.MAVLink_attitude_quaternion_message(2, *q_ok, math.nan, 0, 0, [0.0] * 4)), None)
     for bad in [(math.nan, 0, 0, 0, 0, 0), (0, 0, 0, math.inf, 0, 0), (1e30, 0, 0, 0, 0, 0), (0, 0, 0, 0, 0, 2e4)]:
-        link._ingest(pack(M.MAVLink_local_position_ned_message(2, *bad)), None)
+        link.reader.ingest(pack(M.MAVLink_local_position_ned_message(2, *bad)), None)
     s = link.snapshot()
     assert s.attitude_q == good_q and s.local_position == good_lp
     assert s.counters.invalid_values == len(bad_quaternions) + 1 + 4
@@ -163,14 +163,15 @@ def test_non_unit_quaternions_and_nonfinite_positions_are_refused(idle_link):
 
 def test_acks_for_another_system_are_counted_and_the_param_mailbox_is_bounded(idle_link):
     link = idle_link
-    link._ingest(pack(M.MAVLink_command_ack_message(400, 0, 0, 0, 42, 191)), None)
-    link._ingest(pack(M.MAVLink_command_ack_message(400, 0, 0, 0, 1, 7)), None)
-    link._ingest(pack(M.MAVLink_command_ack_message(176, 0, 0, 0, 1, 191)), None)
-    assert link.counters().wrong_target == 2 and set(link._acks) == {176}
+    link.reader.ingest(pack(M.MAVLink_command_ack_message(400, 0, 0, 0, 42, 191)), None)
+    link.reader.ingest(pack(M.MAVLink_command_ack_message(400, 0, 0, 0, 1, 7)), None)
+    link.reader.ingest(pack(M.MAVLink_command_ack_message(176, 0, 0, 0, 1, 191)), None)
+    assert link.counters().wrong_target == 2 and set(link.commands.acks) == {176}
     enc = M.MAVLink(None, 1, 1)
     for i in range(6000):  # a flood of distinct parameter names (a hostile or broken vehicle)
-        link._ingest(bytes(M.MAVLink_param_value_message(f"P{i:06d}".encode(), 1.0, 9, 6000, i).pack(enc)), None)
-    assert len(link._params) == 4096 and "P005999" in link._params and "P000000" not in link._params
+        link.reader.ingest(bytes(M.MAVLink_param_value_message(f"P{i:06d}".encode(), 1.0, 9, 6000, i).pack(enc)), None)
+    box = link.params.mailbox
+    assert len(box) == 4096 and "P005999" in box and "P000000" not in box
 
 
 # --------------------------------------------------------------------------------------------------- hypothesis
@@ -185,7 +186,7 @@ floats32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
 @given(data=st.binary(min_size=1, max_size=600))
 def test_any_bytes_are_counted_and_never_raise(idle_link, data):
     before = counters(idle_link)
-    idle_link._ingest(data, None)
+    idle_link.reader.ingest(data, None)
     after = counters(idle_link)
     assert sum(after[k] - before[k] for k in OUTCOME_COUNTERS) >= 1
     assert after["handler_errors"] == 0
@@ -218,7 +219,7 @@ def test_frames_with_any_float_values_and_damage(idle_link, name, values, system
     elif damage == "flip":
         frame = bitflip(frame, __import__("random").Random(where), max_bits=1)
     before = counters(idle_link)
-    idle_link._ingest(frame, None)
+    idle_link.reader.ingest(frame, None)
     after = counters(idle_link)
     delta = {k: after[k] - before[k] for k in after}
     assert sum(delta[k] for k in OUTCOME_COUNTERS) >= 1, delta

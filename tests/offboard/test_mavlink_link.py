@@ -531,14 +531,13 @@ def test_garbage_is_counted_and_never_raises(make):
     c = link.counters()
     assert c.parse_errors >= 100 and c.bad_crc >= 1 and c.unknown_messages >= 1
     assert c.handler_errors == 0 and link.last_reader_error is None
-    assert link._thread.is_alive()
+    assert link.reader.alive
 
 
 def test_context_manager_closes_and_is_idempotent(port):
     with MavlinkLink(f"udpin:127.0.0.1:{port}") as link:
-        thread = link._thread
-        assert thread.is_alive()
-    assert link.closed and not thread.is_alive()
+        assert link.reader.alive
+    assert link.closed and not link.reader.alive
     link.close()
     with pytest.raises(NotConnectedError):
         link.send_heartbeat()

@@ -29,7 +29,7 @@ from interfaces.mavlink import mavutil
 from interfaces.signing_key import load_signing_key
 from offboard import autopilot_flavour as af
 from offboard.config import OffboardConfig, config_to_dict
-from offboard.mavlink_link import MavlinkLink
+from offboard.mavlink_link import MavlinkLink, NotConnectedError
 from offboard.setpoint import AttitudeSetpoint
 from tests.conftest import free_udp_port
 
@@ -186,7 +186,9 @@ def test_an_unsigned_client_cannot_become_the_links_peer(port):
             enc = M.MAVLink(None, srcSystem=1, srcComponent=1)
             intruder.sendto(bytes(M.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3).pack(enc)), ("127.0.0.1", port))
             time.sleep(0.2)
-            assert link._transport.peer is None and not link.wait_heartbeat(0.1)
+            assert not link.wait_heartbeat(0.1)
+            with pytest.raises(NotConnectedError):  # no vehicle address learned: nothing of ours leaves
+                link.send_heartbeat()
             peer = Peer(port)
             try:
                 connect(link, peer)
@@ -272,7 +274,7 @@ def test_a_forged_future_timestamp_cannot_lock_out_the_genuine_stream(signed, po
         while link.counters().signed_accepted - before.signed_accepted < 5 and time.monotonic() < deadline:
             time.sleep(0.01)
         assert link.counters().signed_accepted - before.signed_accepted == 5
-        assert len(link._rx_mav.signing.stream_timestamps) == 1  # forged stream keys leave no entry
+        assert len(link.reader.mav.signing.stream_timestamps) == 1  # forged stream keys leave no entry
     finally:
         attacker.close()
 

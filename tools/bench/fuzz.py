@@ -92,7 +92,7 @@ def bench_link_udp(n: int, seed: int) -> dict:
         elapsed = time.perf_counter() - t0
         end = link.counters()
         got = {k: getattr(end, k) - base[k] for k in REPORT_COUNTERS}
-        alive = link._thread.is_alive()
+        alive = link.reader.alive
     return {"datagrams": sent, "bytes": total, "elapsed_s": round(elapsed, 3),
             "frames_per_s": round(sent / elapsed, 1) if elapsed > 0 else 0.0,
             "lost_bytes": total - (end.rx_bytes - base_c.rx_bytes), "crashes": got["handler_errors"] + (not alive),
