@@ -1,35 +1,14 @@
 """What one flight returns (``OffboardLoop.run``, ``offboard.fly.run``): the outcome, the events, the loop's
-statistics and the mission-phase trace that ``pvtol demo`` scores."""
+statistics (``offboard.loop_stats``) and the mission-phase trace that ``pvtol demo`` scores."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 
+from offboard.loop_stats import LoopStats
 
-@dataclass
-class LoopStats:
-    ticks: int = 0
-    overruns: int = 0
-    sent: int = 0
-    send_errors: int = 0
-    law_errors: int = 0
-    nonfinite_commands: int = 0
-    thrust_clamps: int = 0
-    latency_ms: list[float] = field(default_factory=list)
-    """Capture of the pose used -> setpoint leaving the socket (wire clock; sim clock in lockstep)."""
-    compute_us: list[float] = field(default_factory=list)
-    """Wall time from the start of the tick to the send."""
-    jitter_ms: list[float] = field(default_factory=list)
-    """Real time only: tick start after its deadline."""
-    transport_ms: list[float] = field(default_factory=list)
-    """Per new pose: capture -> arrival at our Zenoh input (wire clock)."""
-    reaction_ms: list[float] = field(default_factory=list)
-    """Per new pose: arrival -> the first setpoint computed from it leaving the socket (waiting for the next tick
-    plus the tick's own time)."""
-    pose_latency_ms: list[float] = field(default_factory=list)
-    """Real time, per new pose: capture -> the first setpoint computed from it leaving the socket (transport +
-    reaction: what a new measurement waits before it reaches the autopilot)."""
+__all__ = ["FlightResult", "LoopStats", "MissionTrace"]
 
 
 @dataclass
@@ -73,3 +52,16 @@ class FlightResult:
     """How the flight ended on the ground: ``disarmed`` (our disarm), ``auto_disarm`` (the vehicle disarmed itself),
     ``autopilot_land`` (the autopilot's LAND finished it), ``forced_disarm``, ``not_disarmed`` (still armed when
     the loop ended) or ``None`` (never armed)."""
+
+
+def landing_outcome(was_armed: bool, still_armed: bool, disarm_steps: set[str]) -> str | None:
+    """``FlightResult.landing`` from whether the vehicle was ever armed, is armed at the end, and the DISARM steps
+    taken (``offboard.landing.disarm_step`` names)."""
+    if not was_armed:
+        return None
+    if still_armed:
+        return "not_disarmed"
+    for step in ("forced_disarm", "autopilot_land"):
+        if step in disarm_steps:
+            return step
+    return "disarmed" if "disarmed" in disarm_steps else "auto_disarm"

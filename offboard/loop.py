@@ -20,30 +20,23 @@ from offboard.assist import HoverSettle
 from offboard.command_pipeline import CommandPipeline
 from offboard.command_runner import CommandRunner, Job
 from offboard.config import OffboardConfig
+from offboard.crash_check import MAV_LANDED_STATE_ON_GROUND, CrashCheck
 from offboard.estimator import PlanarEstimate, PlanarEstimator
-from offboard.failsafe import (
-    Failsafe,
-    FailsafeKind,
-    FailsafeMonitor,
-    FailsafeSnapshot,
-    fallback_descent_setpoint,
-    land_failsafe_names,
-)
-from offboard.flight_result import FlightResult, LoopStats, MissionTrace
+from offboard.failsafe import FailsafeMonitor, FailsafeSnapshot, fallback_descent_setpoint, land_failsafe_names
+from offboard.flight_result import FlightResult, MissionTrace, landing_outcome
 from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine, flight_outcome
 from offboard.landing import GroundReference, TouchdownDetector, disarm_step, spool_down_setpoint
 from offboard.loop_counters import loop_counters
+from offboard.loop_inputs import LoopInputs
+from offboard.loop_stats import LoopStats
 from offboard.missions import Mission, land_profile, takeoff_profile
+from offboard.protocols import PoseInput, Ticker, VehicleLink
 from offboard.request_edges import RequestEdges
 from offboard.setpoint import AttitudeSetpoint
 from offboard.stream_requests import StreamRequests, required_streams
 from offboard.tick_record import tick_record
-from offboard.ticker import REBOOT_BACKSTEP_MS
 from offboard.vehicle_prep import prepare_vehicle
 
-MAV_LANDED_STATE_ON_GROUND = 1
-AIRBORNE_M = 0.3
-GROUND_M = 0.05
 S = FlightState
 _REQUEST_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE})
 """States in which missing streams are (re-)requested: before arming, where a command job delays nothing."""
@@ -53,12 +46,13 @@ _AIRBORNE = frozenset({S.TAKEOFF, S.MISSION, S.LAND})
 
 
 class OffboardLoop:
-    """One flight. ``link``: ``offboard.mavlink_link.MavlinkLink``; ``mocap``: ``offboard.mocap_input.MocapInput``;
-    ``ticker``: ``RealtimeTicker``, ``offboard.trigger.PoseTicker`` or ``LockstepTicker``; ``log``:
+    """One flight. ``link``, ``mocap``, ``ticker``: see ``offboard.protocols`` (``MavlinkLink``, ``MocapInput``;
+    ``RealtimeTicker``, ``offboard.trigger.PoseTicker`` or ``LockstepTicker``); ``log``:
     ``FlightLogWriter`` or ``None``; ``wire_clock_ns``: the clock of pose capture stamps (``time.time_ns`` for real
     mocap; in lockstep the loop uses the vehicle's sim time instead)."""
 
-    def __init__(self, cfg: OffboardConfig, *, link, mocap, ticker, mission: Mission, log=None,
+    def __init__(self, cfg: OffboardConfig, *, link: VehicleLink, mocap: PoseInput, ticker: Ticker, mission: Mission,
+                 log=None,
                  wire_clock_ns: Callable[[], int] = time.time_ns, abort_requested: Callable[[], bool] = lambda: False,
                  stop_requested: Callable[[], bool] = lambda: False,
                  on_status: Callable[[dict], None] | None = None, max_duration_s: float | None = None) -> None:
@@ -86,8 +80,8 @@ class OffboardLoop:
         self.streams = StreamRequests(required_streams(cfg.rate_hz, cfg.mavlink.attitude_min_rate_hz),
                                       lockstep=self.lockstep)
         self._last_answer = None
-        if self.lockstep and hasattr(ticker, "resend"):
-            ticker.resend = self._resend_answer
+        if self.lockstep:
+            ticker.set_resend(self._resend_answer)
         self.vision = None
         if cfg.mavlink.forward_mocap:
             from offboard.vision_forward import VisionForwarder
@@ -98,13 +92,11 @@ class OffboardLoop:
         self.events: list[dict] = []
         self.failsafes_seen: list[dict] = []
         self.max_duration_s = max_duration_s
-        # input bookkeeping, all on the loop clock
-        self._last_att_ms: int | None = None
-        self._t_att: float | None = None
-        self._last_pose_seq: int | None = None
-        self._t_mocap: float | None = None
-        self._pose = None
-        self._t_heartbeat: float | None = None
+        log_pose = self._log_pose if log is not None and cfg.log.log_poses else None
+        self.inputs = LoopInputs(self.estimator, mocap, lockstep=self.lockstep, wire_clock_ns=wire_clock_ns,
+                                 event=self._event, on_pose=self._on_pose, log_pose=log_pose)
+        """What the loop last heard, on the loop clock (``offboard.loop_inputs``)."""
+        self.crash = CrashCheck(self.ground)
         self._stream_since: float | None = None
         # sequence bookkeeping
         self._prep: Job | None = None
@@ -116,7 +108,6 @@ class OffboardLoop:
         self._fallback_stream = False
         self._pilot_override = False
         self._vehicle_lost = False
-        self._vehicle_reboots = 0
         self._aborted_reason: str | None = None
         self._last_status = -1.0
         self._prev_failsafe_names: tuple[str, ...] = ()
@@ -161,19 +152,13 @@ class OffboardLoop:
                             self._mission_done_flag, counters=self._counters(), landing=self._landing_outcome())
 
     def _landing_outcome(self) -> str | None:
-        if not self._was_armed:
-            return None
-        if self._last_armed:
-            return "not_disarmed"
-        for step in ("forced_disarm", "autopilot_land"):
-            if step in self._disarm_steps:
-                return step
-        return "disarmed" if "disarmed" in self._disarm_steps else "auto_disarm"
+        return landing_outcome(self._was_armed, self._last_armed, self._disarm_steps)
 
     _last_armed = False
 
     def _counters(self) -> dict:
-        return loop_counters(self.stats, self.mocap, self.ticker, self.log, self.vision, self._vehicle_reboots)
+        return loop_counters(self.stats, self.mocap, self.ticker, self.log, self.vision,
+                             self.inputs.vehicle_reboots)
 
     def _measure_stream(self, spec):
         return self.link.message_rate(spec.msg_id)
@@ -187,8 +172,8 @@ class OffboardLoop:
         wall0 = time.perf_counter()
         t = tick.t
         snap = self.link.snapshot()
-        now_capture_s = self._capture_now_s(t)
-        self._read_inputs(t, snap, now_capture_s)
+        now_capture_s = self.inputs.capture_now_s(t)
+        self.inputs.read(t, snap, now_capture_s)
         est = self.estimator.estimate(now_capture_s) if self.estimator.ready else None
         self._maybe_prepare(t, snap)
         if self.fsm.state in _REQUEST_STATES:
@@ -203,7 +188,7 @@ class OffboardLoop:
         state = self.fsm.state
         flying = state.runs_law
         failsafes = self.failsafe.check(self._failsafe_snapshot(t, snap, est, flying), t) if flying else []
-        if flying and (crash := self._crash_check(state, snap, est)) is not None:
+        if flying and (crash := self.crash.check(state, snap, est)) is not None:
             failsafes.append(crash)
         if failsafes:
             names = tuple(f.name for f in failsafes)
@@ -244,72 +229,43 @@ class OffboardLoop:
             self._stream_since = None
         compute_us = (time.perf_counter() - wall0) * 1e6
 
-        latency_ms = None
-        if self._pose is not None and sent_ns is not None:
-            stamp = int(round(t * 1e9)) if self.lockstep else sent_ns
-            latency_ms = (stamp - self._pose.t_capture_ns) * 1e-6
-        self.stats.ticks += 1
-        self.stats.compute_us.append(compute_us)
-        if latency_ms is not None and state.runs_law:
-            self.stats.latency_ms.append(latency_ms)
-            if self._new_pose_rx_ns is not None and not self.lockstep:
-                self.stats.reaction_ms.append((sent_ns - self._new_pose_rx_ns) * 1e-6)
-                self.stats.pose_latency_ms.append(latency_ms)
-        self._new_pose_rx_ns = None
-        if not self.lockstep and tick.index > 0:
-            self.stats.jitter_ms.append(tick.late_s * 1e3)
+        latency_ms = self._record_timing(tick, state, sent_ns, compute_us)
         if state is S.MISSION and est is not None and cmd is not None:
             self.trace.record(t_phase, est.state, ref, cmd, self._theta_sp)
         self._log_tick(tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped, snap)
         self._status(t, state, est, latency_ms)
 
     # ------------------------------------------------------------------------------------------------ inputs
-    def _capture_now_s(self, t: float) -> float:
-        """Now on the pose capture clock: sim time in lockstep, the wire (realtime) clock otherwise."""
-        return t if self.lockstep else self.wire_clock_ns() * 1e-9
+    def _record_timing(self, tick, state: FlightState, sent_ns: int | None, compute_us: float) -> float | None:
+        """This tick's timing statistics; the latency of its setpoint [ms] (capture of the pose used -> send)."""
+        stats = self.stats
+        pose = self.inputs.pose
+        latency_ms = None
+        if pose is not None and sent_ns is not None:
+            stamp = int(round(tick.t * 1e9)) if self.lockstep else sent_ns
+            latency_ms = (stamp - pose.t_capture_ns) * 1e-6
+        stats.ticks += 1
+        stats.compute_us.append(compute_us)
+        new_pose_rx_ns = self.inputs.take_new_pose_rx_ns()
+        if latency_ms is not None and state.runs_law:
+            stats.latency_ms.append(latency_ms)
+            if new_pose_rx_ns is not None and not self.lockstep:
+                stats.reaction_ms.append((sent_ns - new_pose_rx_ns) * 1e-6)
+                stats.pose_latency_ms.append(latency_ms)
+        if not self.lockstep and tick.index > 0:
+            stats.jitter_ms.append(tick.late_s * 1e3)
+        return latency_ms
 
-    def _read_inputs(self, t: float, snap, now_capture_s: float) -> None:
-        if self.lockstep or (snap.heartbeat_age_s is not None and snap.connected):
-            # In lockstep a sync just arrived: the vehicle is alive at sim time t.
-            age = 0.0 if self.lockstep else snap.heartbeat_age_s
-            if snap.heartbeat_age_s is not None:
-                self._t_heartbeat = t - age
-        att = snap.attitude
-        if att is not None and att.time_boot_ms != self._last_att_ms:
-            if self._last_att_ms is not None and att.time_boot_ms + REBOOT_BACKSTEP_MS < self._last_att_ms:
-                # The vehicle's clock restarted: it rebooted, and whatever it was doing (armed, offboard) is gone.
-                self._vehicle_reboots += 1
-                self._event(t, {"type": "vehicle_reboot", "detail": f"vehicle time_boot_ms went back from "
-                                                                    f"{self._last_att_ms} to {att.time_boot_ms}"})
-            self._last_att_ms = att.time_boot_ms
-            age = 0.0 if self.lockstep else (snap.attitude_age_s or 0.0)
-            self._t_att = t - age
-            t_att_capture = t if self.lockstep else now_capture_s - age
-            try:
-                self.estimator.update_attitude(t_att_capture, att.roll, att.pitch, att.yaw, att.rollspeed,
-                                               att.pitchspeed, att.yawspeed)
-            except ValueError as exc:
-                self._event(t, {"type": "reject", "source": "attitude", "reason": str(exc)})
-        latest = self.mocap.latest()
-        if latest is not None:
-            pose, t_rx_ns = latest
-            if pose.seq != self._last_pose_seq:
-                self._last_pose_seq = pose.seq
-                self.estimator.update_mocap(pose.t_capture_ns * 1e-9, pose.position_ned, pose.q_frd_ned,
-                                            pose.tracked)
-                if pose.tracked:
-                    self._pose = pose
-                    self._new_pose_rx_ns = t_rx_ns
-                    if self.vision is not None:
-                        self._forward(t, pose)
-                    if not self.lockstep:
-                        self.stats.transport_ms.append((t_rx_ns - pose.t_capture_ns) * 1e-6)
-                    if self.lockstep:
-                        self._t_mocap = t
-                    else:
-                        self._t_mocap = t - max(0.0, (self.wire_clock_ns() - t_rx_ns) * 1e-9)
-                if self.log is not None and self.cfg.log.log_poses:
-                    self.log.log_pose(self.cfg.body, pose, int(round(t * 1e9)) if self.lockstep else t_rx_ns)
+    # ------------------------------------------------------------------------------------------------ inputs
+    def _on_pose(self, t: float, pose, t_rx_ns: int) -> None:
+        """A new tracked pose (``LoopInputs``): forward it, count its transport time."""
+        if self.vision is not None:
+            self._forward(t, pose)
+        if not self.lockstep:
+            self.stats.transport_ms.append((t_rx_ns - pose.t_capture_ns) * 1e-6)
+
+    def _log_pose(self, t: float, pose, t_rx_ns: int) -> None:
+        self.log.log_pose(self.cfg.body, pose, int(round(t * 1e9)) if self.lockstep else t_rx_ns)
 
     def _forward(self, t: float, pose) -> None:
         """Mocap to the autopilot's estimator (VISION_POSITION_ESTIMATE / ODOMETRY), rate-limited by the forwarder."""
@@ -320,24 +276,6 @@ class OffboardLoop:
             if self.stats.send_errors <= 3:
                 self._event(t, {"type": "vision_forward_error", "error": str(exc)})
 
-    def _crash_check(self, state: FlightState, snap, est: PlanarEstimate | None) -> Failsafe | None:
-        """Back on the ground without being asked to land: once airborne (above ``AIRBORNE_M``) in TAKEOFF or
-        MISSION, an altitude under ``GROUND_M`` or a landed report is a crash (outcome ``crash``)."""
-        if est is None:
-            return None
-        z = est.state.z - self.ground.z
-        if z > AIRBORNE_M:
-            self._airborne = True
-        if not self._airborne or state not in (S.TAKEOFF, S.MISSION):
-            return None
-        if z < GROUND_M or snap.landed_state == MAV_LANDED_STATE_ON_GROUND:
-            self._crashed = True
-            return Failsafe(FailsafeKind.CRASH, f"vehicle on the ground during {state.value} (z = {z:.3f} m)")
-        return None
-
-    _airborne = False
-    _crashed = False
-
     def _fresh(self, t_last: float | None, t: float, timeout: float) -> bool:
         return t_last is not None and t - t_last <= timeout
 
@@ -347,15 +285,14 @@ class OffboardLoop:
             position = (est.state.x, est.y_lat, est.state.z)
         att = snap.attitude
         return FailsafeSnapshot(
-            t_mocap_s=self._t_mocap, estimate_ok=est is not None and est.is_finite(), t_attitude_s=self._t_att,
-            t_heartbeat_s=self._t_heartbeat, in_offboard=snap.in_offboard,
+            t_mocap_s=self.inputs.t_mocap, estimate_ok=est is not None and est.is_finite(),
+            t_attitude_s=self.inputs.t_att, t_heartbeat_s=self.inputs.t_heartbeat, in_offboard=snap.in_offboard,
             offboard_expected=flying and not self._pilot_override, command_finite=self._last_command_finite,
             position=position, roll=None if att is None else att.roll, pitch=None if att is None else att.pitch,
             thrust_clamped=self._last_thrust_clamped)
 
     _last_command_finite = True
     _last_thrust_clamped = False
-    _new_pose_rx_ns: int | None = None
     _theta_sp = math.nan
 
     def _flight_inputs(self, t: float, snap, est, failsafes) -> FlightInputs:
@@ -378,14 +315,14 @@ class OffboardLoop:
         return FlightInputs(
             streams_ok=streams_ok, streams_missing=streams_missing, stop_requested=self._stop_edges(),
             stop_done=self._job_finished("stop"), touchdown=touchdown,
-            heartbeat_ok=self._fresh(self._t_heartbeat, t, fs.heartbeat_timeout_s) and self._prep_ok,
-            mocap_fresh=self._fresh(self._t_mocap, t, fs.mocap_timeout_s) and est is not None,
-            attitude_fresh=self._fresh(self._t_att, t, fs.attitude_timeout_s),
+            heartbeat_ok=self._fresh(self.inputs.t_heartbeat, t, fs.heartbeat_timeout_s) and self._prep_ok,
+            mocap_fresh=self._fresh(self.inputs.t_mocap, t, fs.mocap_timeout_s) and est is not None,
+            attitude_fresh=self._fresh(self.inputs.t_att, t, fs.attitude_timeout_s),
             streamed_for_s=0.0 if self._stream_since is None else t - self._stream_since,
             armed=snap.armed, in_offboard=snap.in_offboard,
             landed=snap.landed_state == MAV_LANDED_STATE_ON_GROUND,
             takeoff_done=takeoff_done, mission_done=mission_done, abort_requested=abort,
-            vehicle_rebooted=self._vehicle_reboots > 0,
+            vehicle_rebooted=self.inputs.vehicle_reboots > 0,
             failsafes=land_failsafe_names(failsafes),
             arm_rejected=self._job_failed("arm"), offboard_rejected=self._job_failed("offboard"))
 
@@ -523,7 +460,7 @@ class OffboardLoop:
                 self._event(t, {"type": "failsafe_fallback",
                                 "reason": f"autopilot LAND refused ({job.error or job.result}): level descent stream"})
             if self._fallback_stream and self.hover_thrust is not None:
-                zdot = est.state.zdot if est is not None and self._fresh(self._t_mocap, t, 0.5) else None
+                zdot = est.state.zdot if est is not None and self._fresh(self.inputs.t_mocap, t, 0.5) else None
                 sp = fallback_descent_setpoint(self.hover_thrust, yaw, self.cfg.failsafe.fallback_thrust_ratio, zdot)
                 return sp, None, None, None, False
             # LAND accepted (or pending): the autopilot flies; lockstep still answers its sync.
@@ -534,7 +471,7 @@ class OffboardLoop:
             return sp, None, None, None, False
         if state is S.STOPPING and self._stop_airborne and self.hover_thrust is not None:
             # Until the autopilot's LAND takes over: level and descending (its own LAND then ignores us).
-            zdot = est.state.zdot if est is not None and self._fresh(self._t_mocap, t, 0.5) else None
+            zdot = est.state.zdot if est is not None and self._fresh(self.inputs.t_mocap, t, 0.5) else None
             sp = fallback_descent_setpoint(self.hover_thrust, yaw, self.cfg.failsafe.fallback_thrust_ratio, zdot)
             return sp, None, None, None, False
         if state.runs_law and est is not None and self.pipeline is not None:
@@ -582,7 +519,7 @@ class OffboardLoop:
         if self.log is None:
             return
         rec = tick_record(tick, state.value, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped,
-                          snap, self._pose, mission=state is S.MISSION, assist=self._assisted(state),
+                          snap, self.inputs.pose, mission=state is S.MISSION, assist=self._assisted(state),
                           pipeline=self.pipeline)
         self.log.log_tick(rec, log_time_ns=self._log_time_ns(tick.t))
 

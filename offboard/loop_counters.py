@@ -2,23 +2,15 @@
 
 from __future__ import annotations
 
-TICKER_COUNTERS = {"timeouts": "lockstep_timeouts", "pose_waits_failed": "lockstep_pose_waits_failed",
-                   "resends": "lockstep_resends", "reboots": "lockstep_reboots",
-                   "pose_ticks": "trigger_pose_ticks", "timer_ticks": "trigger_timer_ticks"}
-"""Ticker attribute -> counter name, for the tickers that have it (lockstep: ``LockstepTicker``; pose trigger:
-``offboard.trigger.PoseTicker``)."""
-
 
 def loop_counters(stats, mocap, ticker, log, vision, vehicle_reboots: int) -> dict:
-    """``stats``: ``LoopStats``; ``log``: the flight log writer or ``None``; ``vision``: the mocap forwarder or
-    ``None``."""
+    """``stats``: ``LoopStats``; ``ticker``: an ``offboard.protocols.Ticker``; ``log``: the flight log writer or
+    ``None``; ``vision``: the mocap forwarder or ``None``."""
     c = {"mocap_rejects": dict(mocap.rejects), "thrust_clamps": stats.thrust_clamps,
          "nonfinite_commands": stats.nonfinite_commands, "law_errors": stats.law_errors,
          "send_errors": stats.send_errors}
     c["vehicle_reboots"] = vehicle_reboots
-    for name, key in TICKER_COUNTERS.items():
-        if hasattr(ticker, name):
-            c[key] = getattr(ticker, name)
+    c.update(ticker.counters())  # lockstep: lockstep_*; pose trigger: trigger_*_ticks (``offboard.protocols``)
     if log is not None:
         c["log_dropped"] = log.dropped
         if log.error is not None:  # the writer stopped (disk full in flight); the loop kept flying

@@ -1,8 +1,8 @@
 """Where the loop's time comes from: a fixed-rate wall-clock ticker, or the vehicle's lockstep sync.
 
-Both give the loop one ``Tick`` per period: the loop time ``t`` [s], the measured and clamped ``dt``, and for
-lockstep the vehicle time to answer (docs/contracts.md "Lockstep handshake"). Nothing else in the loop reads a
-clock for control purposes.
+Both are ``offboard.protocols.Ticker``s and give the loop one ``Tick`` per period: the loop time ``t`` [s], the
+measured and clamped ``dt``, and for lockstep the vehicle time to answer (docs/contracts.md "Lockstep handshake").
+Nothing else in the loop reads a clock for control purposes.
 """
 
 from __future__ import annotations
@@ -11,6 +11,10 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from offboard.protocols import LockstepLink, PoseInput
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,8 +50,15 @@ class RealtimeTicker:
         self.clock, self.sleep, self.spin_s = clock, sleep, spin_s
         self.index = -1
         self.overruns = 0
+        self.timeouts = 0  # a deadline always comes
         self._deadline: float | None = None
         self._t_prev: float | None = None
+
+    def set_resend(self, resend: Callable[[], None]) -> None:
+        """Nothing to re-send: real-time ticks never wait for the vehicle."""
+
+    def counters(self) -> dict[str, int]:
+        return {}
 
     def next(self) -> Tick:
         now = self.clock()
@@ -89,8 +100,8 @@ class LockstepTicker:
     is not re-sent to the new boot.
     """
 
-    def __init__(self, link, mocap, dt_min_s: float, dt_max_s: float, *, timeout_s: float = 2.0,
-                 pose_timeout_s: float = 0.5, resend_s: float = 0.15) -> None:
+    def __init__(self, link: LockstepLink, mocap: PoseInput, dt_min_s: float, dt_max_s: float, *,
+                 timeout_s: float = 2.0, pose_timeout_s: float = 0.5, resend_s: float = 0.15) -> None:
         self.link, self.mocap = link, mocap
         self.dt_min, self.dt_max = dt_min_s, dt_max_s
         self.timeout_s = timeout_s
@@ -111,6 +122,13 @@ class LockstepTicker:
         self._epoch_s = 0.0
         """Loop time minus the vehicle's time_boot_ms [s]: 0 until a reboot restarts the vehicle's clock."""
         self._rebooted = False
+
+    def set_resend(self, resend: Callable[[], None]) -> None:
+        self.resend = resend
+
+    def counters(self) -> dict[str, int]:
+        return {"lockstep_timeouts": self.timeouts, "lockstep_pose_waits_failed": self.pose_waits_failed,
+                "lockstep_resends": self.resends, "lockstep_reboots": self.reboots}
 
     def next(self) -> Tick | None:
         """The next tick, or ``None`` if the vehicle sent no sync within ``timeout_s`` (counted).
@@ -152,10 +170,9 @@ class LockstepTicker:
     def _vehicle_rebooted(self) -> bool:
         """True (once per reboot) when the vehicle's newest ATTITUDE is far older than the last tick's: from now on
         follow the new clock (``wait_attitude_after(-1)``)."""
-        snapshot = getattr(self.link, "snapshot", None)
-        if snapshot is None or self._last_ms < 0:
+        if self._last_ms < 0:
             return False
-        newest = snapshot().attitude
+        newest = self.link.snapshot().attitude
         if newest is None or newest.time_boot_ms + REBOOT_BACKSTEP_MS >= self._last_ms:
             return False
         self.reboots += 1

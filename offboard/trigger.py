@@ -18,8 +18,12 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from offboard.ticker import LockstepTicker, RealtimeTicker, Tick, clamp
+
+if TYPE_CHECKING:
+    from offboard.protocols import PoseInput
 
 TRIGGERS = ("pose", "timer")
 
@@ -37,14 +41,14 @@ class LoopConfig:
 
 
 class PoseTicker:
-    """Ticks at each new pose of ``mocap`` (``offboard.mocap_input.MocapInput``), and at the latest one period after
+    """Ticks at each new pose of ``mocap`` (an ``offboard.protocols.PoseInput``), and at the latest one period after
     the previous tick (a timer tick: the feed between poses, or the fixed rate when the stream stops).
 
     A timer tick that starts more than one period late is an overrun (as ``RealtimeTicker`` counts them); a pose
     tick is never late. ``pose_ticks`` / ``timer_ticks`` count the two kinds.
     """
 
-    def __init__(self, mocap, rate_hz: float, dt_min_s: float, dt_max_s: float, *,
+    def __init__(self, mocap: PoseInput, rate_hz: float, dt_min_s: float, dt_max_s: float, *,
                  clock: Callable[[], float] = time.monotonic) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
@@ -56,8 +60,15 @@ class PoseTicker:
         self.overruns = 0
         self.pose_ticks = 0
         self.timer_ticks = 0
+        self.timeouts = 0  # a timer tick always comes
         self._seq = -1
         self._t_prev: float | None = None
+
+    def set_resend(self, resend: Callable[[], None]) -> None:
+        """Nothing to re-send: real-time ticks never wait for the vehicle."""
+
+    def counters(self) -> dict[str, int]:
+        return {"trigger_pose_ticks": self.pose_ticks, "trigger_timer_ticks": self.timer_ticks}
 
     def next(self) -> Tick:
         mocap = self.mocap

@@ -83,7 +83,7 @@ def test_slow_disk_does_not_delay_the_stream(tmp_path):
     assert result.outcome == "completed"
     assert slow.stalled_s > 1.0  # the faults really happened while the loop flew
     # A tick that waited for the disk would take a whole stall (1 s) from its start to its setpoint.
-    assert max(result.stats.compute_us) < 0.5e6
+    assert result.stats.compute_us.max() < 0.5e6
     log = read_flight_log(result.log_path)
     assert not log.truncated
     assert len(log.ticks) + result.counters["log_dropped"] >= result.stats.ticks

@@ -3,7 +3,6 @@ CI machine; the tight numbers are `pvtol bench loop`)."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from offboard.missions import SetpointMission
@@ -21,12 +20,12 @@ def test_realtime_flight_keeps_rate_and_latency(fly, autopilot):
     # Tick times are monotonic-clock readings: the mean period is the configured one.
     assert st.ticks > 2000
     assert st.overruns < 0.02 * st.ticks
-    lat = np.asarray(st.latency_ms)
+    lat = st.latency_ms
     assert len(lat) > 1000
     # Capture -> socket: bounded by the 120 Hz mocap period (8.3 ms) plus the loop's own time.
-    assert np.percentile(lat, 50) < 10.0
-    assert np.percentile(lat, 99) < 25.0
-    assert np.percentile(st.jitter_ms, 50) < 1.0
+    assert lat.percentile(50) < 10.0
+    assert lat.percentile(99) < 25.0
+    assert st.jitter_ms.percentile(50) < 1.0
 
 
 @pytest.mark.parametrize("trigger", ["pose", "timer"])
@@ -44,12 +43,12 @@ def test_pose_trigger_sends_each_new_pose_at_once(fly, trigger):
     assert result.outcome == "completed", summary
     st = result.stats
     flown_s = result.events[-1]["t"] - result.events[0]["t"]  # monotonic loop time, first to last event
-    reaction = np.asarray(st.reaction_ms)
+    reaction = st.reaction_ms
     assert len(reaction) > 60 * flown_s  # most of the 120 Hz poses were used
     if trigger == "pose":
         assert result.counters["trigger_pose_ticks"] > 60 * flown_s
         assert st.ticks >= 0.9 * 250 * flown_s  # fed at >= rate_hz between poses
-        assert np.percentile(reaction, 50) < 1.0  # no wait for a tick (the timer's median wait is ~2 ms)
+        assert reaction.percentile(50) < 1.0  # no wait for a tick (the timer's median wait is ~2 ms)
     else:
         assert "trigger_pose_ticks" not in result.counters
-        assert np.percentile(reaction, 50) > 1.0
+        assert reaction.percentile(50) > 1.0

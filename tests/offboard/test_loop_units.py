@@ -10,9 +10,9 @@ import pytest
 
 from controllers.types import PlanarState
 from offboard.command_runner import CommandRunner
+from offboard.crash_check import CrashCheck
 from offboard.flight_state import FlightState
 from offboard.landing import GroundReference
-from offboard.loop import OffboardLoop
 from offboard.request_edges import RequestEdges
 from offboard.ticker import LockstepTicker, RealtimeTicker
 
@@ -62,6 +62,9 @@ class FakeLink:
             if a.time_boot_ms > ms:
                 return a
         return None
+
+    def snapshot(self):
+        return SimpleNamespace(attitude=None)  # never a reboot
 
 
 class FakeMocap:
@@ -134,24 +137,25 @@ def _est(z):
 
 
 def test_crash_is_ground_contact_after_being_airborne_outside_landing():
-    stub = SimpleNamespace(_airborne=False, _crashed=False, ground=GroundReference())
     snap = SimpleNamespace(landed_state=2)  # in air
-    check = OffboardLoop._crash_check
+    crash_check = CrashCheck(GroundReference())
+    check = crash_check.check
     S = FlightState
-    assert check(stub, S.TAKEOFF, snap, _est(0.0)) is None  # on the ground before lifting off: fine
-    assert check(stub, S.TAKEOFF, snap, _est(0.5)) is None and stub._airborne
-    assert check(stub, S.LAND, snap, _est(0.01)) is None  # landing is expected to reach the ground
-    crash = check(stub, S.MISSION, snap, _est(0.02))
-    assert crash is not None and crash.name == "crash" and stub._crashed
-    stub = SimpleNamespace(_airborne=True, _crashed=False, ground=GroundReference())
-    assert check(stub, S.MISSION, SimpleNamespace(landed_state=1), _est(0.2)) is not None  # vehicle says landed
+    assert check(S.TAKEOFF, snap, _est(0.0)) is None  # on the ground before lifting off: fine
+    assert check(S.TAKEOFF, snap, _est(0.5)) is None and crash_check.airborne
+    assert check(S.LAND, snap, _est(0.01)) is None  # landing is expected to reach the ground
+    crash = check(S.MISSION, snap, _est(0.02))
+    assert crash is not None and crash.name == "crash" and crash_check.crashed
+    crash_check = CrashCheck(GroundReference())
+    assert crash_check.check(S.MISSION, snap, _est(0.5)) is None  # lifts off: airborne from now on
+    assert crash_check.check(S.MISSION, SimpleNamespace(landed_state=1), _est(0.2)) is not None  # vehicle: landed
     # a body origin 8 cm above the floor (a real quad on its legs): the ground is where it rested before arming
     ground = GroundReference()
     for _ in range(10):
         ground.observe(0.08)
-    stub = SimpleNamespace(_airborne=False, _crashed=False, ground=ground)
-    assert check(stub, S.TAKEOFF, snap, _est(0.5)) is None and stub._airborne
-    assert check(stub, S.MISSION, snap, _est(0.12)) is not None  # 4 cm above that ground
+    crash_check = CrashCheck(ground)
+    assert crash_check.check(S.TAKEOFF, snap, _est(0.5)) is None and crash_check.airborne
+    assert crash_check.check(S.MISSION, snap, _est(0.12)) is not None  # 4 cm above that ground
 
 
 def test_lockstep_ticker_resends_the_last_answer_while_the_vehicle_clock_stands_still():
@@ -166,10 +170,13 @@ def test_lockstep_ticker_resends_the_last_answer_while_the_vehicle_clock_stands_
             time.sleep(timeout_s)
             return _att(4, -1) if self.calls > 3 else None  # the answer to T = 0 got lost twice
 
+        def snapshot(self):
+            return SimpleNamespace(attitude=_att(0, -1))  # the vehicle's clock stands still at T = 0
+
     link = SlowLink()
     ticker = LockstepTicker(link, FakeMocap(), 1e-4, 0.02, timeout_s=2.0, resend_s=0.01)
     resent = []
-    ticker.resend = lambda: resent.append(1)
+    ticker.set_resend(lambda: resent.append(1))
     assert ticker.next().t == 0.0
     assert ticker.next().t == 0.004
     assert len(resent) == 2 and ticker.resends == 2 and ticker.timeouts == 0
@@ -191,7 +198,7 @@ def test_lockstep_ticker_follows_a_vehicle_reboot_with_a_continuous_loop_time():
     link = Link()
     ticker = LockstepTicker(link, FakeMocap(), 1e-4, 0.02, timeout_s=0.05, resend_s=0.01)
     resent = []
-    ticker.resend = lambda: resent.append(1)
+    ticker.set_resend(lambda: resent.append(1))
     link.newest = _att(5000, -1)
     assert ticker.next().t == 5.0
     link.newest = _att(4990, -1)  # a late old sync: not a reboot, the clock has not moved

@@ -17,7 +17,6 @@ from pathlib import Path
 
 from offboard.config import OffboardConfig
 from offboard.missions import SetpointMission
-from tools.bench.loop import _stats
 from tools.disk_faults import SlowDisk, log_file_fault
 
 
@@ -37,7 +36,7 @@ def _flight(cfg, duration_s: float, log_path: Path) -> dict:
     flight = fly_run(cfg, mission=mission, log_path=log_path, max_duration_s=duration_s + 60)
     st = flight.stats
     return {"outcome": flight.outcome, "ticks": st.ticks, "overruns": st.overruns, "wall_s": time.perf_counter() - t0,
-            "jitter_ms": _stats(st.jitter_ms), "compute_ms": _stats([c * 1e-3 for c in st.compute_us]),
+            "jitter_ms": st.jitter_ms.summary(), "compute_ms": st.compute_us.summary(scale=1e-3),
             "log_dropped": flight.counters.get("log_dropped"), "log_error": flight.counters.get("log_error")}
 
 

@@ -25,12 +25,11 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from interfaces.mavlink import mavlink as M
 from interfaces.pose_wire import decode_pose, pose_key
 from interfaces.zenoh_session import open_session
 from offboard.config import OffboardConfig
+from offboard.loop_stats import Samples
 from offboard.missions import SetpointMission
 from offboard.ticker import RealtimeTicker
 
@@ -52,11 +51,10 @@ TARGETS = {"p50_ms": 0.4, "p50_over_sender": 2.0, "p99_ms": 2.0, "overruns": 0}
 
 
 def _stats(values) -> dict:
-    a = np.asarray(values, dtype=float)
-    if a.size == 0:
-        return {"n": 0, "p50": None, "p99": None, "max": None}
-    return {"n": int(a.size), "p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
-            "max": float(a.max())}
+    samples = Samples()
+    for v in values:
+        samples.append(float(v))
+    return samples.summary()
 
 
 def ticker_baseline(rate_hz: float, seconds: float) -> dict:
@@ -159,12 +157,12 @@ def _flight(args, trigger: str, udp: int, endpoint: str, tmp: Path) -> dict:
         "ticks": st.ticks,
         "pose_ticks": flight.counters.get("trigger_pose_ticks"),
         "overruns": st.overruns,
-        "pose_latency_ms": _stats(st.pose_latency_ms),
-        "latency_ms": _stats(st.latency_ms),
-        "transport_ms": _stats(st.transport_ms),
-        "reaction_ms": _stats(st.reaction_ms),
-        "jitter_ms": _stats(st.jitter_ms),
-        "compute_us": _stats(st.compute_us),
+        "pose_latency_ms": st.pose_latency_ms.summary(),
+        "latency_ms": st.latency_ms.summary(),
+        "transport_ms": st.transport_ms.summary(),
+        "reaction_ms": st.reaction_ms.summary(),
+        "jitter_ms": st.jitter_ms.summary(),
+        "compute_us": st.compute_us.summary(),
         "cpu_us_per_tick": cpu_s / max(st.ticks, 1) * 1e6,
         "cpu_load_pct": 100.0 * cpu_s / (wall1 - wall0),
         "log_dropped": flight.counters.get("log_dropped"),
