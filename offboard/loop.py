@@ -28,13 +28,13 @@ from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine,
 from offboard.landing import GroundReference, TouchdownDetector, disarm_step, spool_down_setpoint
 from offboard.loop_counters import loop_counters
 from offboard.loop_inputs import LoopInputs
+from offboard.loop_output import LoopOutput
 from offboard.loop_stats import LoopStats
 from offboard.missions import Mission, land_profile, takeoff_profile
 from offboard.protocols import PoseInput, Ticker, VehicleLink
 from offboard.request_edges import RequestEdges
 from offboard.setpoint import AttitudeSetpoint
 from offboard.stream_requests import StreamRequests, required_streams
-from offboard.tick_record import tick_record
 from offboard.vehicle_prep import prepare_vehicle
 
 S = FlightState
@@ -66,7 +66,8 @@ class OffboardLoop:
         self.ground = GroundReference()
         self.settle = HoverSettle(cfg.assist)
         self.touchdown = TouchdownDetector(cfg.landing)
-        self.on_status = on_status
+        self.output = LoopOutput(log, lockstep=cfg.lockstep, body=cfg.body, on_status=on_status)
+        """Events, the flight log and the status line (``offboard.loop_output``)."""
         self.lockstep = cfg.lockstep
         self.law = get_law(cfg.controller)
         self.params = cfg.law_params()
@@ -89,12 +90,12 @@ class OffboardLoop:
             self.vision = VisionForwarder(link, rate_hz=cfg.mavlink.forward_mocap_rate_hz)
         self.stats = LoopStats()
         self.trace = MissionTrace()
-        self.events: list[dict] = []
+        self.events = self.output.events
         self.failsafes_seen: list[dict] = []
         self.max_duration_s = max_duration_s
-        log_pose = self._log_pose if log is not None and cfg.log.log_poses else None
+        log_pose = self.output.pose if log is not None and cfg.log.log_poses else None
         self.inputs = LoopInputs(self.estimator, mocap, lockstep=self.lockstep, wire_clock_ns=wire_clock_ns,
-                                 event=self._event, on_pose=self._on_pose, log_pose=log_pose)
+                                 event=self.output.event, on_pose=self._on_pose, log_pose=log_pose)
         """What the loop last heard, on the loop clock (``offboard.loop_inputs``)."""
         self.crash = CrashCheck(self.ground)
         self._stream_since: float | None = None
@@ -109,7 +110,6 @@ class OffboardLoop:
         self._pilot_override = False
         self._vehicle_lost = False
         self._aborted_reason: str | None = None
-        self._last_status = -1.0
         self._prev_failsafe_names: tuple[str, ...] = ()
         self._was_armed = False
         self._last_sp: AttitudeSetpoint | None = None
@@ -125,7 +125,7 @@ class OffboardLoop:
                 if tick is None:  # lockstep: the vehicle stopped syncing
                     if self.ticker.timeouts >= 3:
                         self._vehicle_lost = True
-                        self._event(t_start or 0.0, {"type": "vehicle_lost",
+                        self.output.event(t_start or 0.0, {"type": "vehicle_lost",
                                                      "reason": "no lockstep sync from the vehicle"})
                         break
                     continue
@@ -136,7 +136,7 @@ class OffboardLoop:
                 if self.fsm.state.terminal:
                     break
                 if self.max_duration_s is not None and tick.t - t_start > self.max_duration_s:
-                    self._event(tick.t, {"type": "timeout", "reason": f"run exceeded {self.max_duration_s} s"})
+                    self.output.event(tick.t, {"type": "timeout", "reason": f"run exceeded {self.max_duration_s} s"})
                     break
         finally:
             self.runner.close()
@@ -196,7 +196,7 @@ class OffboardLoop:
                 for f in failsafes:
                     ev = f.as_event(t)
                     self.failsafes_seen.append(ev)
-                    self._event(t, ev)
+                    self.output.event(t, ev)
             self._prev_failsafe_names = names
         else:
             self._prev_failsafe_names = ()
@@ -204,7 +204,7 @@ class OffboardLoop:
         inputs = self._flight_inputs(t, snap, est, failsafes)
         tr = self.fsm.step(inputs, t)
         if tr is not None:
-            self._event(t, tr.as_event())
+            self.output.event(t, tr.as_event())
             if tr.old is S.MISSION and tr.new is S.LAND and inputs.mission_done:
                 self._mission_done_flag = True
             self._on_enter(tr.new, t, snap, est, tr.old)
@@ -224,7 +224,7 @@ class OffboardLoop:
                 self.stats.send_errors += 1
                 self._stream_since = None
                 if self.stats.send_errors <= 3:
-                    self._event(t, {"type": "send_error", "error": str(exc)})
+                    self.output.event(t, {"type": "send_error", "error": str(exc)})
         else:
             self._stream_since = None
         compute_us = (time.perf_counter() - wall0) * 1e6
@@ -232,8 +232,10 @@ class OffboardLoop:
         latency_ms = self._record_timing(tick, state, sent_ns, compute_us)
         if state is S.MISSION and est is not None and cmd is not None:
             self.trace.record(t_phase, est.state, ref, cmd, self._theta_sp)
-        self._log_tick(tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped, snap)
-        self._status(t, state, est, latency_ms)
+        self.output.tick(tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped, snap,
+                         self.inputs.pose, mission=state is S.MISSION, assist=self._assisted(state),
+                         pipeline=self.pipeline)
+        self.output.status(t, state, est, latency_ms, stats=self.stats, ticker=self.ticker, mocap=self.mocap)
 
     # ------------------------------------------------------------------------------------------------ inputs
     def _record_timing(self, tick, state: FlightState, sent_ns: int | None, compute_us: float) -> float | None:
@@ -264,9 +266,6 @@ class OffboardLoop:
         if not self.lockstep:
             self.stats.transport_ms.append((t_rx_ns - pose.t_capture_ns) * 1e-6)
 
-    def _log_pose(self, t: float, pose, t_rx_ns: int) -> None:
-        self.log.log_pose(self.cfg.body, pose, int(round(t * 1e9)) if self.lockstep else t_rx_ns)
-
     def _forward(self, t: float, pose) -> None:
         """Mocap to the autopilot's estimator (VISION_POSITION_ESTIMATE / ODOMETRY), rate-limited by the forwarder."""
         try:
@@ -274,7 +273,7 @@ class OffboardLoop:
         except Exception as exc:  # noqa: BLE001 - forwarding is optional: count, log once, keep flying
             self.stats.send_errors += 1
             if self.stats.send_errors <= 3:
-                self._event(t, {"type": "vision_forward_error", "error": str(exc)})
+                self.output.event(t, {"type": "vision_forward_error", "error": str(exc)})
 
     def _fresh(self, t_last: float | None, t: float, timeout: float) -> bool:
         return t_last is not None and t - t_last <= timeout
@@ -314,7 +313,7 @@ class OffboardLoop:
             streams_missing = "; ".join(self.streams.problems(self._measure_stream, snap.flavour))
         return FlightInputs(
             streams_ok=streams_ok, streams_missing=streams_missing, stop_requested=self._stop_edges(),
-            stop_done=self._job_finished("stop"), touchdown=touchdown,
+            stop_done=self._job_is("stop"), touchdown=touchdown,
             heartbeat_ok=self._fresh(self.inputs.t_heartbeat, t, fs.heartbeat_timeout_s) and self._prep_ok,
             mocap_fresh=self._fresh(self.inputs.t_mocap, t, fs.mocap_timeout_s) and est is not None,
             attitude_fresh=self._fresh(self.inputs.t_att, t, fs.attitude_timeout_s),
@@ -324,7 +323,7 @@ class OffboardLoop:
             takeoff_done=takeoff_done, mission_done=mission_done, abort_requested=abort,
             vehicle_rebooted=self.inputs.vehicle_reboots > 0,
             failsafes=land_failsafe_names(failsafes),
-            arm_rejected=self._job_failed("arm"), offboard_rejected=self._job_failed("offboard"))
+            arm_rejected=self._job_is("arm", ok=False), offboard_rejected=self._job_is("offboard", ok=False))
 
     def _resend_answer(self) -> None:
         """Lockstep: send the last answer again (the ticker calls it when the vehicle's clock does not move)."""
@@ -335,9 +334,10 @@ class OffboardLoop:
             except Exception:  # noqa: BLE001 - the next resend or the vehicle's own timeout takes over
                 self.stats.send_errors += 1
 
-    def _job_failed(self, name: str) -> bool:
+    def _job_is(self, name: str, *, ok: bool | None = None) -> bool:
+        """Whether job ``name`` was submitted and is done (with ``ok``: and succeeded, or failed)."""
         job = self._jobs.get(name)
-        return job is not None and job.done and not job.ok
+        return job is not None and job.done and (ok is None or job.ok == ok)
 
     def _settled(self, t: float, at_start: bool) -> bool:
         """Assisted take-off: at the start point, hover until the hover-thrust estimate has converged."""
@@ -346,36 +346,28 @@ class OffboardLoop:
         d = 0.0 if dob is None else dob.d
         done, converged = self.settle.update(t, at_start, hover, d)
         if done:
-            self._event(t, {"type": "hover_settled", "converged": converged, "hover_thrust": hover,
+            self.output.event(t, {"type": "hover_settled", "converged": converged, "hover_thrust": hover,
                             "hover_thrust_initial": self.hover_thrust, "disturbance_m_s2": d,
                             **({} if converged else {"reason": f"hover-thrust estimate not converged after "
                                                                f"{self.cfg.assist.settle_max_s} s at the start"})})
         return done
 
-    def _job_finished(self, name: str) -> bool:
-        job = self._jobs.get(name)
-        return job is not None and job.done
-
     def _disarm_fallbacks(self, t: float, snap, est: PlanarEstimate | None) -> None:
         """DISARM: the fallbacks of ``offboard.landing.disarm_step``, each once."""
         resting = est is not None and self.touchdown.resting(est.state.z - self.ground.z, est.state.zdot)
-        step = disarm_step(self._disarm_steps, armed=snap.armed, disarm_ok=self._job_ok("disarm"),
-                           disarm_refused=self._job_failed("disarm"), resting=resting,
+        step = disarm_step(self._disarm_steps, armed=snap.armed, disarm_ok=self._job_is("disarm", ok=True),
+                           disarm_refused=self._job_is("disarm", ok=False), resting=resting,
                            time_in_state_s=self.fsm.time_in_state(t), cfg=self.cfg.landing)
         if step is None:
             return
         self._disarm_steps.add(step.name)
         if step.reason:
-            self._event(t, {"type": "landing", "step": step.name, "reason": step.reason})
+            self.output.event(t, {"type": "landing", "step": step.name, "reason": step.reason})
         kw = {"timeout_s": self.cfg.mavlink.command_timeout_s, "retries": self.cfg.mavlink.command_retries}
         if step.name == "autopilot_land":
             self._submit("handover", lambda: self.link.land(**kw))
         elif step.name == "forced_disarm":
             self._submit("force_disarm", lambda: self.link.disarm(force=True, **kw))
-
-    def _job_ok(self, name: str) -> bool:
-        job = self._jobs.get(name)
-        return job is not None and job.ok
 
     # ------------------------------------------------------------------------------------------------ sequence
     def _maybe_prepare(self, t: float, snap) -> None:
@@ -385,10 +377,10 @@ class OffboardLoop:
         if self._prep is not None and self._prep.done and not self._prep_ok and self._aborted_reason is None:
             if self._prep.error is not None:
                 self._aborted_reason = f"vehicle preparation failed: {self._prep.error}"
-                self._event(t, {"type": "error", "reason": self._aborted_reason})
+                self.output.event(t, {"type": "error", "reason": self._aborted_reason})
             else:
                 self._prep_ok = True
-                self._event(t, {"type": "prepared", **self._prep.result})
+                self.output.event(t, {"type": "prepared", **self._prep.result})
 
     def _prepare(self) -> dict:
         self.pipeline, info = prepare_vehicle(self.link, self.cfg, self.hover_thrust, law=self.law,
@@ -416,7 +408,7 @@ class OffboardLoop:
                 if new is S.TAKEOFF:
                     self.pipeline.engage(est)
                     self.pipeline.ground_z = self.ground.z
-                    self._event(t, {"type": "ground", "z": self.ground.z, "samples": self.ground.samples})
+                    self.output.event(t, {"type": "ground", "z": self.ground.z, "samples": self.ground.samples})
                     self._profile = takeoff_profile((x, z), self.mission.start_position,
                                                     self.cfg.mission.takeoff_speed_mps, self.cfg.mission.ramp_s)
                 elif new is S.LAND:
@@ -457,7 +449,7 @@ class OffboardLoop:
             job = self._jobs.get("land")
             if job is not None and job.done and not job.ok and not self._fallback_stream:
                 self._fallback_stream = True
-                self._event(t, {"type": "failsafe_fallback",
+                self.output.event(t, {"type": "failsafe_fallback",
                                 "reason": f"autopilot LAND refused ({job.error or job.result}): level descent stream"})
             if self._fallback_stream and self.hover_thrust is not None:
                 zdot = est.state.zdot if est is not None and self._fresh(self.inputs.t_mocap, t, 0.5) else None
@@ -488,7 +480,7 @@ class OffboardLoop:
         out = self.pipeline.step(t_phase, dt, est, ref, assist=self._assisted(state))
         if out.law_error is not None:
             self.stats.law_errors += 1
-            self._event(t, {"type": "law_error", "error": out.law_error})
+            self.output.event(t, {"type": "law_error", "error": out.law_error})
         self._last_command_finite = out.finite
         if not out.finite:
             self.stats.nonfinite_commands += 1
@@ -504,30 +496,3 @@ class OffboardLoop:
         a = self.cfg.assist
         return (state is S.TAKEOFF and a.assists_takeoff) or (state is S.LAND and a.assists_landing)
 
-    # ------------------------------------------------------------------------------------------------ output
-    def _event(self, t: float, event: dict) -> None:
-        event = {"t": t, **event}
-        self.events.append(event)
-        if self.log is not None:
-            self.log.log_event(event, log_time_ns=self._log_time_ns(t))
-
-    def _log_time_ns(self, t: float) -> int | None:
-        return int(round(t * 1e9)) if self.lockstep else None
-
-    def _log_tick(self, tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped,
-                  snap) -> None:
-        if self.log is None:
-            return
-        rec = tick_record(tick, state.value, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped,
-                          snap, self.inputs.pose, mission=state is S.MISSION, assist=self._assisted(state),
-                          pipeline=self.pipeline)
-        self.log.log_tick(rec, log_time_ns=self._log_time_ns(tick.t))
-
-    def _status(self, t: float, state, est, latency_ms) -> None:
-        if self.on_status is None or t - self._last_status < 0.5:
-            return
-        self._last_status = t
-        self.on_status({"t": t, "state": state.value, "x": None if est is None else est.state.x,
-                        "z": None if est is None else est.state.z, "latency_ms": latency_ms,
-                        "ticks": self.stats.ticks, "overruns": self.ticker.overruns,
-                        "mocap_rejects": sum(self.mocap.rejects.values())})
