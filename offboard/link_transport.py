@@ -1,6 +1,6 @@
 """The link's byte transports: UDP (datagrams, learns the vehicle's address with ``udpin:``) and stream (TCP or
-serial through the pymavlink connection object; frames may span reads). ``offboard.mavlink_link`` reads and writes
-through one of them; nothing else does.
+serial through the pymavlink connection object; frames may span reads). The link's reader (``offboard.link_reader``)
+reads and its sender (``offboard.link_sender``) writes through one of them; nothing else does.
 """
 
 from __future__ import annotations

@@ -3,9 +3,9 @@
 
 It behaves as ``UdpTransport`` with ``udpin:`` does: datagrams, the vehicle's address learnt from its first frame
 (sends before that raise ``NotConnectedError``, as the heartbeat expects), nothing merged or split. pymavlink still
-packs and parses every frame (``offboard.mavlink_link``); only the socket is gone. The link ``attach``es its parser,
-so datagrams are parsed as they are sent (in lockstep: by the vehicle's coroutine, ``interfaces.memory_channel``);
-the reader thread is left with the heartbeat.
+packs and parses every frame (``offboard.mavlink_link``); only the socket is gone. The link's reader
+(``offboard.link_reader``) ``attach``es its parser, so datagrams are parsed as they are sent (in lockstep: by the
+vehicle's coroutine, ``interfaces.memory_channel``); the reader thread is left with the heartbeat.
 """
 
 from __future__ import annotations

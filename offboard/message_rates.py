@@ -1,4 +1,4 @@
-"""Arrival counts and rates per MAVLink message id, as the link hears them from its target (``offboard.mavlink_link``).
+"""Arrival counts and rates per MAVLink message id, as the link hears them (``offboard.link_telemetry``).
 
 Why: a stream that was requested is not a stream that arrives. ArduCopter streams nothing on a port whose SRn_*
 rates are 0 (its default) until SET_MESSAGE_INTERVAL reaches it, a serial link can carry less than was asked, and a
