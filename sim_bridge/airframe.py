@@ -1,15 +1,12 @@
-"""The physical vehicle: the plant's PVTOL dynamics in a fast inlined integrator, plus ground contact.
+"""The physical vehicle: the plant's PVTOL dynamics plus ground contact, on scalar attributes.
 
 ``Airframe.step(u1_cmd, u2_cmd, dt)`` is, step for step and float for float, :meth:`sim_bridge.plant.Plant.step`
 (Eqs. 2-4, Eq. 8 mixing with motor 1 = FRONT, per-motor clipping to ``[0, f_max]``, a weak motor's
-``motor_efficiency``, optional first-order motor lag integrated with the body in one RK4, the same sub-stepping rule)
-written out with scalar locals instead of generic tuples and closures: the vehicle runs it 1000 times per simulated
-second, so this is its hot path (``tests/vehicle/test_vehicle_airframe.py`` checks it against ``Plant`` and
-``pvtol bench vehicle`` measures both).
-
-With the plant's ``drag_kdv`` / ``drag_kdw`` (PX4 SIH's linear drag) the integrators carry the drag terms
-(``plant.derivatives`` with drag, operation for operation); with both 0 they subtract exact zeros, so the paper's
-plant stays bit for bit what it was.
+``motor_efficiency``, optional first-order motor lag integrated with the body in one RK4, the same sub-stepping rule):
+both integrate with :mod:`sim_bridge.pvtol_dynamics`, the one copy of the equations and the RK4 step
+(``tests/vehicle/test_vehicle_airframe.py`` checks the two against each other and ``pvtol bench vehicle`` measures
+both). With the plant's ``drag_kdv`` / ``drag_kdw`` (PX4 SIH's linear drag) the equations carry the drag terms; with
+both 0 they subtract exact zeros, so the paper's plant stays bit for bit what it was.
 
 On top of the plant (which has no ground), ground contact at altitude ``z = 0``:
 
@@ -32,7 +29,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from sim_bridge.plant import PlantParams
+from sim_bridge.plant import PlantParams, mix, saturate_motors, unmix
+from sim_bridge.pvtol_dynamics import accelerations, coefficients, lag_stages, rk4_body, rk4_motors
 from sim_bridge.thrust_curve import MotorCurve
 
 __all__ = ["Airframe"]
@@ -48,19 +46,16 @@ class Airframe:
         "hover_thrust",
         "force_per_thrust_n",
         "motor",
+        "_k",
         "_m",
-        "_J",
         "_l",
         "_g",
-        "_eps",
         "_fmax",
         "_tau",
         "_ideal",
         "_weak",
         "_e1",
         "_e2",
-        "_kv",
-        "_kw",
         "x",
         "xd",
         "z",
@@ -99,18 +94,15 @@ class Airframe:
         """Force [N] of normalized thrust 1.0 (linear thrust model through the true hover thrust)."""
         self.motor = MotorCurve(*motor_curve, self.force_per_thrust_n)
         """The motors' actuator -> collective force map."""
+        self._k = coefficients(params)
         self._m = params.m
-        self._J = params.J
         self._l = params.l
         self._g = params.g
-        self._eps = params.eps
         self._fmax = params.f_max
         self._tau = params.motor_tau_s
         self._weak = params.weak_motor
         self._e1, self._e2 = (float(v) for v in params.motor_efficiency)
         self._ideal = params.f_max is None and params.motor_tau_s == 0.0 and not self._weak
-        self._kv = params.drag_kdv
-        self._kw = params.drag_kdw
         self.x, self.xd, self.z, self.zd, self.th, self.thd = y
         self.f1, self.f2 = (float(motor_forces[0]), float(motor_forces[1]))
         self.on_ground = False
@@ -129,7 +121,7 @@ class Airframe:
 
     def thrust_torque(self) -> tuple[float, float]:
         """``(u1, u2)`` [N, N m] the motors make now (Eq. 8)."""
-        return self.f1 + self.f2, self._l * (self.f1 - self.f2)
+        return unmix(self.f1, self.f2, self._l)
 
     def thrust_to_force(self, thrust: float) -> float:
         return thrust * self.force_per_thrust_n
@@ -143,11 +135,7 @@ class Airframe:
         if self.on_ground:
             return 0.0, 0.0, 0.0
         u1, u2 = self.thrust_torque()
-        s, c = math.sin(self.th), math.cos(self.th)
-        e = self._eps * u2
-        kv = self._kv
-        return ((-u1 * s + e * c - kv * self.xd) / self._m, (u1 * c + e * s - kv * self.zd) / self._m - self._g,
-                (u2 - self._kw * self.thd) / self._J)
+        return accelerations(self._k, u1, u2, self.th, self.xd, self.zd, self.thd)
 
     def _rest(self) -> None:
         self.z = 0.0
@@ -160,26 +148,13 @@ class Airframe:
         l = self._l
         m = self._m
         if self._ideal:
-            half_diff = 0.5 * u2_cmd / l
-            half_sum = 0.5 * u1_cmd
-            self.f1 = half_sum + half_diff
-            self.f2 = half_sum - half_diff
+            self.f1, self.f2 = mix(u1_cmd, u2_cmd, l)
             self.clipped = False
             if self.on_ground and u1_cmd - m * self._g <= 0.0:
                 return
             self._rk4_const(u1_cmd, u2_cmd, dt)
         else:
-            half_diff = 0.5 * u2_cmd / l
-            half_sum = 0.5 * u1_cmd
-            f1 = half_sum + half_diff
-            f2 = half_sum - half_diff
-            fmax = self._fmax
-            if fmax is None:
-                c1, c2, clipped = f1, f2, False
-            else:
-                c1 = 0.0 if f1 < 0.0 else (fmax if f1 > fmax else f1)
-                c2 = 0.0 if f2 < 0.0 else (fmax if f2 > fmax else f2)
-                clipped = (c1 != f1 or c2 != f2) and not (f1 != f1 or f2 != f2)
+            c1, c2, clipped = saturate_motors(*mix(u1_cmd, u2_cmd, l), self._fmax)
             self.clipped = clipped
             if clipped:
                 self.clip_count += 1
@@ -191,7 +166,7 @@ class Airframe:
                 self.f1, self.f2 = c1, c2
                 if self.on_ground and c1 + c2 - m * self._g <= 0.0:
                     return
-                self._rk4_const(c1 + c2, l * (c1 - c2), dt)
+                self._rk4_const(*unmix(c1, c2, l), dt)
             else:
                 n_sub = max(1, math.ceil(dt / (0.5 * tau) - 1e-9))
                 h = dt / n_sub
@@ -218,151 +193,15 @@ class Airframe:
         self._rest()
 
     def _rk4_const(self, u1: float, u2: float, dt: float) -> None:
-        # Plant.step's rk4_step(derivatives) with constant (u1, u2), unrolled; same operation order, same floats.
-        # With drag_kdv = drag_kdw = 0 the drag terms subtract exact zeros: the paper's plant, bit for bit.
-        m = self._m
-        g = self._g
-        J = self._J
-        kv = self._kv
-        kw = self._kw
-        e = self._eps * u2
-        sin = math.sin
-        cos = math.cos
-        h2 = 0.5 * dt
-        x, xd, z, zd, th, thd = self.x, self.xd, self.z, self.zd, self.th, self.thd
-        s = sin(th)
-        c = cos(th)
-        k1xd = (-u1 * s + e * c - kv * xd) / m
-        k1zd = (u1 * c + e * s - kv * zd) / m - g
-        k1thd = (u2 - kw * thd) / J
-        xd2 = xd + h2 * k1xd
-        zd2 = zd + h2 * k1zd
-        th2 = th + h2 * thd
-        thd2 = thd + h2 * k1thd
-        s = sin(th2)
-        c = cos(th2)
-        k2xd = (-u1 * s + e * c - kv * xd2) / m
-        k2zd = (u1 * c + e * s - kv * zd2) / m - g
-        k2thd = (u2 - kw * thd2) / J
-        xd3 = xd + h2 * k2xd
-        zd3 = zd + h2 * k2zd
-        th3 = th + h2 * thd2
-        thd3 = thd + h2 * k2thd
-        s = sin(th3)
-        c = cos(th3)
-        k3xd = (-u1 * s + e * c - kv * xd3) / m
-        k3zd = (u1 * c + e * s - kv * zd3) / m - g
-        k3thd = (u2 - kw * thd3) / J
-        xd4 = xd + dt * k3xd
-        zd4 = zd + dt * k3zd
-        th4 = th + dt * thd3
-        thd4 = thd + dt * k3thd
-        s = sin(th4)
-        c = cos(th4)
-        k4xd = (-u1 * s + e * c - kv * xd4) / m
-        k4zd = (u1 * c + e * s - kv * zd4) / m - g
-        k4thd = (u2 - kw * thd4) / J
-        h6 = dt / 6.0
-        self.x = x + h6 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4)
-        self.xd = xd + h6 * (k1xd + 2.0 * k2xd + 2.0 * k3xd + k4xd)
-        self.z = z + h6 * (zd + 2.0 * zd2 + 2.0 * zd3 + zd4)
-        self.zd = zd + h6 * (k1zd + 2.0 * k2zd + 2.0 * k3zd + k4zd)
-        self.th = th + h6 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
-        self.thd = thd + h6 * (k1thd + 2.0 * k2thd + 2.0 * k3thd + k4thd)
+        self.x, self.xd, self.z, self.zd, self.th, self.thd = rk4_body(self._k, 0.0, self.state6, dt, (u1, u2))
 
     def _rk4_lag(self, f1c: float, f2c: float, h: float) -> None:
-        # Plant.step's 8-state RK4 (motor lag), unrolled, same operation order; drag terms as in _rk4_const.
-        m = self._m
-        g = self._g
-        J = self._J
-        l = self._l
-        eps = self._eps
-        tau = self._tau
-        kv = self._kv
-        kw = self._kw
-        sin = math.sin
-        cos = math.cos
-        h2 = 0.5 * h
-        x, xd, z, zd, th, thd, f1, f2 = self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2
-
-        u1 = f1 + f2
-        u2 = l * (f1 - f2)
-        e = eps * u2
-        s = sin(th)
-        c = cos(th)
-        k1xd = (-u1 * s + e * c - kv * xd) / m
-        k1zd = (u1 * c + e * s - kv * zd) / m - g
-        k1thd = (u2 - kw * thd) / J
-        k1f1 = (f1c - f1) / tau
-        k1f2 = (f2c - f2) / tau
-        xd2 = xd + h2 * k1xd
-        zd2 = zd + h2 * k1zd
-        th2 = th + h2 * thd
-        thd2 = thd + h2 * k1thd
-        f1_2 = f1 + h2 * k1f1
-        f2_2 = f2 + h2 * k1f2
-        u1 = f1_2 + f2_2
-        u2 = l * (f1_2 - f2_2)
-        e = eps * u2
-        s = sin(th2)
-        c = cos(th2)
-        k2xd = (-u1 * s + e * c - kv * xd2) / m
-        k2zd = (u1 * c + e * s - kv * zd2) / m - g
-        k2thd = (u2 - kw * thd2) / J
-        k2f1 = (f1c - f1_2) / tau
-        k2f2 = (f2c - f2_2) / tau
-        xd3 = xd + h2 * k2xd
-        zd3 = zd + h2 * k2zd
-        th3 = th + h2 * thd2
-        thd3 = thd + h2 * k2thd
-        f1_3 = f1 + h2 * k2f1
-        f2_3 = f2 + h2 * k2f2
-        u1 = f1_3 + f2_3
-        u2 = l * (f1_3 - f2_3)
-        e = eps * u2
-        s = sin(th3)
-        c = cos(th3)
-        k3xd = (-u1 * s + e * c - kv * xd3) / m
-        k3zd = (u1 * c + e * s - kv * zd3) / m - g
-        k3thd = (u2 - kw * thd3) / J
-        k3f1 = (f1c - f1_3) / tau
-        k3f2 = (f2c - f2_3) / tau
-        xd4 = xd + h * k3xd
-        zd4 = zd + h * k3zd
-        th4 = th + h * thd3
-        thd4 = thd + h * k3thd
-        f1_4 = f1 + h * k3f1
-        f2_4 = f2 + h * k3f2
-        u1 = f1_4 + f2_4
-        u2 = l * (f1_4 - f2_4)
-        e = eps * u2
-        s = sin(th4)
-        c = cos(th4)
-        k4xd = (-u1 * s + e * c - kv * xd4) / m
-        k4zd = (u1 * c + e * s - kv * zd4) / m - g
-        k4thd = (u2 - kw * thd4) / J
-        k4f1 = (f1c - f1_4) / tau
-        k4f2 = (f2c - f2_4) / tau
-        h6 = h / 6.0
-        self.x = x + h6 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4)
-        self.xd = xd + h6 * (k1xd + 2.0 * k2xd + 2.0 * k3xd + k4xd)
-        self.z = z + h6 * (zd + 2.0 * zd2 + 2.0 * zd3 + zd4)
-        self.zd = zd + h6 * (k1zd + 2.0 * k2zd + 2.0 * k3zd + k4zd)
-        self.th = th + h6 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
-        self.thd = thd + h6 * (k1thd + 2.0 * k2thd + 2.0 * k3thd + k4thd)
-        self.f1 = f1 + h6 * (k1f1 + 2.0 * k2f1 + 2.0 * k3f1 + k4f1)
-        self.f2 = f2 + h6 * (k1f2 + 2.0 * k2f2 + 2.0 * k3f2 + k4f2)
+        y = (self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2)
+        self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2 = rk4_motors(
+            self._k, self._l, self._tau, 0.0, y, h, (f1c, f2c))
         self.on_ground = False
 
     def _lag_only(self, f1c: float, f2c: float, h: float) -> None:
-        # The motors alone (body at rest on the ground), same RK4 as _rk4_lag restricted to f1, f2.
-        tau = self._tau
-        h2 = 0.5 * h
-        h6 = h / 6.0
-        for name, fc in (("f1", f1c), ("f2", f2c)):
-            f = getattr(self, name)
-            k1 = (fc - f) / tau
-            k2 = (fc - (f + h2 * k1)) / tau
-            k3 = (fc - (f + h2 * k2)) / tau
-            k4 = (fc - (f + h * k3)) / tau
-            setattr(self, name, f + h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+        # The motors alone (body at rest on the ground): the motor half of rk4_motors.
+        self.f1 = lag_stages(self.f1, f1c, self._tau, h)[1]
+        self.f2 = lag_stages(self.f2, f2c, self._tau, h)[1]

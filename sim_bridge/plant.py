@@ -17,17 +17,20 @@ PVTOL: ``f1 = f_front_left + f_front_right``, ``f2 = f_rear_left + f_rear_right`
 
 Building blocks: :func:`derivatives` (Eqs. 2-4), :func:`mix` / :func:`unmix` (Eq. 8), :func:`saturate_motors`
 (each motor force into ``[0, f_max]``), :func:`rk4_step` (generic fixed-step RK4, ``fun(t, y) -> dy``), and the small
-stateful :class:`Plant` with ``step(u1_cmd, u2_cmd, dt)`` (zero-order hold of the command over ``dt``).
+stateful :class:`Plant` with ``step(u1_cmd, u2_cmd, dt)`` (zero-order hold of the command over ``dt``). The equations
+and the RK4 step themselves are :mod:`sim_bridge.pvtol_dynamics`, the one copy the vehicle's airframe and the
+scenario integrate too.
 Ground contact is not modelled here.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 
 from controllers.types import G, PlanarState
+from sim_bridge.pvtol_dynamics import accelerations, coefficients, rk4_body, rk4_motors, rk4_step
 
 __all__ = [
     "PlantParams",
@@ -138,36 +141,14 @@ def derivatives(state6: Sequence[float], u1: float, u2: float, params: PlantPara
     """Time derivative of ``(x, xdot, z, zdot, theta, thetadot)`` under thrust ``u1`` [N] and torque ``u2`` [N m].
 
     Eqs. 2-4 with ``params.eps`` (Eqs. 5-7 when eps = 0), plus the linear drag ``-drag_kdv (xdot, zdot) / m`` and
-    ``-drag_kdw thetadot / J`` when either is set (the paper's equations, operation for operation, when both are 0).
-    Only the first six entries of ``state6`` are read (a longer vector, e.g. with motor-force states appended, is
-    fine).
+    ``-drag_kdw thetadot / J`` (exact zeros when not set): :func:`sim_bridge.pvtol_dynamics.accelerations`. Only the
+    first six entries of ``state6`` are read (a longer vector, e.g. with motor-force states appended, is fine).
     """
     xd = state6[1]
     zd = state6[3]
-    th = state6[4]
     thd = state6[5]
-    s = math.sin(th)
-    c = math.cos(th)
-    m = params.m
-    eps_u2 = params.eps * u2
-    if params.drag_kdv != 0.0 or params.drag_kdw != 0.0:
-        kv = params.drag_kdv
-        return (
-            xd,
-            (-u1 * s + eps_u2 * c - kv * xd) / m,
-            zd,
-            (u1 * c + eps_u2 * s - kv * zd) / m - params.g,
-            thd,
-            (u2 - params.drag_kdw * thd) / params.J,
-        )
-    return (
-        xd,
-        (-u1 * s + eps_u2 * c) / m,
-        zd,
-        (u1 * c + eps_u2 * s) / m - params.g,
-        thd,
-        u2 / params.J,
-    )
+    xdd, zdd, thdd = accelerations(coefficients(params), u1, u2, state6[4], xd, zd, thd)
+    return xd, xdd, zd, zdd, thd, thdd
 
 
 def mix(u1: float, u2: float, l: float) -> tuple[float, float]:
@@ -192,23 +173,6 @@ def saturate_motors(f1: float, f2: float, f_max: float | None) -> tuple[float, f
     c1 = 0.0 if f1 < 0.0 else (f_max if f1 > f_max else f1)
     c2 = 0.0 if f2 < 0.0 else (f_max if f2 > f_max else f2)
     return c1, c2, (c1 != f1 or c2 != f2) and not (f1 != f1 or f2 != f2)
-
-
-def rk4_step(
-    fun: Callable[[float, Sequence[float]], Sequence[float]], t: float, y: Sequence[float], dt: float
-) -> tuple[float, ...]:
-    """One classical fixed-step Runge-Kutta 4 step of ``dy/dt = fun(t, y)`` from ``(t, y)`` to ``t + dt``.
-
-    ``fun`` is called at the four stages ``t, t + dt/2, t + dt/2, t + dt``, so a caller that evaluates a control law
-    inside ``fun`` gets a continuous-time law. Plain floats; ``y`` is any sequence, the result a tuple.
-    """
-    h2 = 0.5 * dt
-    k1 = fun(t, y)
-    k2 = fun(t + h2, tuple(yi + h2 * ki for yi, ki in zip(y, k1, strict=True)))
-    k3 = fun(t + h2, tuple(yi + h2 * ki for yi, ki in zip(y, k2, strict=True)))
-    k4 = fun(t + dt, tuple(yi + dt * ki for yi, ki in zip(y, k3, strict=True)))
-    h6 = dt / 6.0
-    return tuple(yi + h6 * (a + 2.0 * b + 2.0 * c + d) for yi, a, b, c, d in zip(y, k1, k2, k3, k4, strict=True))
 
 
 def hover_state(x: float = 0.0, z: float = 1.0) -> PlanarState:
@@ -327,12 +291,13 @@ class Plant:
         if not (math.isfinite(u1_cmd) and math.isfinite(u2_cmd)):
             raise ValueError(f"command must be finite, got u1_cmd={u1_cmd!r}, u2_cmd={u2_cmd!r}")
         p = self._params
+        k = coefficients(p)
         weak = p.weak_motor
         if p.f_max is None and p.motor_tau_s == 0.0 and not weak:
             # Ideal actuators: the forces are the exact mix of the command; integrate (u1, u2) directly.
             self._fcmd = self._f = mix(u1_cmd, u2_cmd, p.l)
             self._clipped = False
-            self._y = rk4_step(lambda _t, y: derivatives(y, u1_cmd, u2_cmd, p), self._t, self._y, dt)
+            self._y = rk4_body(k, self._t, self._y, dt, (u1_cmd, u2_cmd))
             self._t += dt
             return self.state
         f1c, f2c, clipped = saturate_motors(*mix(u1_cmd, u2_cmd, p.l), p.f_max)
@@ -343,24 +308,16 @@ class Plant:
             f1c, f2c = f1c * p.motor_efficiency[0], f2c * p.motor_efficiency[1]
         if p.motor_tau_s == 0.0:
             self._f = (f1c, f2c)
-            u1, u2 = unmix(f1c, f2c, p.l)
-            self._y = rk4_step(lambda _t, y: derivatives(y, u1, u2, p), self._t, self._y, dt)
+            self._y = rk4_body(k, self._t, self._y, dt, unmix(f1c, f2c, p.l))
             self._t += dt
             return self.state
         tau = p.motor_tau_s
         n_sub = max(1, math.ceil(dt / (0.5 * tau) - 1e-9))
         h = dt / n_sub
-        l = p.l
-
-        def fun(_t, y):
-            f1, f2 = y[6], y[7]
-            u1, u2 = unmix(f1, f2, l)
-            return (*derivatives(y, u1, u2, p), (f1c - f1) / tau, (f2c - f2) / tau)
-
         y = (*self._y, *self._f)
         t = self._t
         for _ in range(n_sub):
-            y = rk4_step(fun, t, y, h)
+            y = rk4_motors(k, p.l, tau, t, y, h, (f1c, f2c))
             t += h
         self._y = y[:6]
         self._f = (y[6], y[7])
