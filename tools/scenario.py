@@ -5,7 +5,7 @@ Defaults: start at x = -2 m, z = 1 m, at rest and level; z_d = 1 m; x set-points
 continuous-time law: 4 evaluations per step); ``control_rate_hz`` instead computes the command once per control
 period at the sampled state and holds it (zero-order hold), as a digital controller would.
 
-The plant is :mod:`sim_bridge.plant` (Eqs. 2-4). Unless a :class:`~sim_bridge.plant.PlantParams` is given, it is
+The plant is :mod:`sim_bridge.plant` (Eqs. 2-4), integrated by :mod:`sim_bridge.pvtol_dynamics` (the vehicle's kernel). Unless a :class:`~sim_bridge.plant.PlantParams` is given, it is
 built from the law's own parameters (``m``, ``J``, ``g``: an exact model) with ``eps`` (default 0), no motor limit
 and no motor lag, i.e. the paper's ideal model. ``mass_scale`` makes the plant heavier or lighter than the law
 believes (a thrust/mass mismatch).
@@ -25,7 +25,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from controllers.types import PlanarState, Reference
-from sim_bridge.plant import PlantParams, mix, rk4_step, saturate_motors, unmix
+from sim_bridge.plant import PlantParams, mix, saturate_motors, unmix
+from sim_bridge.pvtol_dynamics import coefficients, rk4_body, rk4_motors
 
 __all__ = [
     "DEFAULT_X0",
@@ -123,6 +124,51 @@ def _floats(name: str, values, n: int | None = None) -> tuple[float, ...]:
     return out
 
 
+def _check_timing(sp, sw, z_d, t_end, dt, control_rate_hz) -> tuple[int, int]:
+    """(number of steps, control period in steps or 0) of a scenario's timing; ValueError naming the argument."""
+    if not sp:
+        raise ValueError("setpoints must not be empty")
+    if len(sp) != len(sw):
+        raise ValueError(f"setpoints and switch_times must have the same length, got {len(sp)} and {len(sw)}")
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be > 0 and finite, got {dt!r}")
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end must be > 0 and finite, got {t_end!r}")
+    if not math.isfinite(z_d):
+        raise ValueError(f"z_d must be finite, got {z_d!r}")
+    if sw[0] != 0.0:
+        raise ValueError(f"switch_times must start at 0, got {sw[0]!r}")
+    if any(b <= a for a, b in zip(sw, sw[1:], strict=False)) or sw[-1] >= t_end:
+        raise ValueError(f"switch_times must be strictly increasing and before t_end={t_end}, got {sw!r}")
+    n_steps = round(t_end / dt)
+    if n_steps < 1 or abs(n_steps * dt - t_end) > 1e-9 * max(1.0, t_end):
+        raise ValueError(f"t_end={t_end} must be a whole number of steps dt={dt}")
+    hold = 0
+    if control_rate_hz is not None:
+        if not (math.isfinite(control_rate_hz) and control_rate_hz > 0):
+            raise ValueError(f"control_rate_hz must be > 0, got {control_rate_hz!r}")
+        ratio = 1.0 / (control_rate_hz * dt)
+        hold = round(ratio)
+        if hold < 1 or abs(hold - ratio) > 1e-6 * ratio:
+            raise ValueError(f"control_rate_hz={control_rate_hz}: the control period must be a whole number of dt={dt}")
+    return n_steps, hold
+
+
+def _plant_of(lparams, plant: PlantParams | None, eps: float | None, mass_scale: float, dt: float) -> PlantParams:
+    """The plant flown: ``plant`` (with ``eps`` if given), else the law's own m, J, g (times ``mass_scale``)."""
+    if not (math.isfinite(mass_scale) and mass_scale > 0):
+        raise ValueError(f"mass_scale must be > 0, got {mass_scale!r}")
+    if plant is not None and not isinstance(plant, PlantParams):
+        raise ValueError(f"plant must be a PlantParams, got {type(plant).__name__}")
+    if plant is None:
+        plant = PlantParams(m=lparams.m * mass_scale, J=lparams.J, g=lparams.g, eps=0.0 if eps is None else eps)
+    elif eps is not None:
+        plant = replace(plant, eps=float(eps))
+    if plant.motor_tau_s > 0.0 and dt > 0.5 * plant.motor_tau_s:
+        raise ValueError(f"dt={dt} must be <= motor_tau_s / 2 = {0.5 * plant.motor_tau_s} with a motor lag")
+    return plant
+
+
 def run_scenario(
     controller,
     params="sim",
@@ -157,44 +203,9 @@ def run_scenario(
     else:
         params_name = str(getattr(params, "preset_name", "custom"))
         lparams = params
-    y0 = _floats("x0", x0, 6)
-    sp = _floats("setpoints", setpoints)
-    sw = _floats("switch_times", switch_times)
-    if not sp:
-        raise ValueError("setpoints must not be empty")
-    if len(sp) != len(sw):
-        raise ValueError(f"setpoints and switch_times must have the same length, got {len(sp)} and {len(sw)}")
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be > 0 and finite, got {dt!r}")
-    if not (math.isfinite(t_end) and t_end > 0):
-        raise ValueError(f"t_end must be > 0 and finite, got {t_end!r}")
-    if not math.isfinite(z_d):
-        raise ValueError(f"z_d must be finite, got {z_d!r}")
-    if sw[0] != 0.0:
-        raise ValueError(f"switch_times must start at 0, got {sw[0]!r}")
-    if any(b <= a for a, b in zip(sw, sw[1:], strict=False)) or sw[-1] >= t_end:
-        raise ValueError(f"switch_times must be strictly increasing and before t_end={t_end}, got {sw!r}")
-    n_steps = round(t_end / dt)
-    if n_steps < 1 or abs(n_steps * dt - t_end) > 1e-9 * max(1.0, t_end):
-        raise ValueError(f"t_end={t_end} must be a whole number of steps dt={dt}")
-    hold = 0
-    if control_rate_hz is not None:
-        if not (math.isfinite(control_rate_hz) and control_rate_hz > 0):
-            raise ValueError(f"control_rate_hz must be > 0, got {control_rate_hz!r}")
-        ratio = 1.0 / (control_rate_hz * dt)
-        hold = round(ratio)
-        if hold < 1 or abs(hold - ratio) > 1e-6 * ratio:
-            raise ValueError(f"control_rate_hz={control_rate_hz}: the control period must be a whole number of dt={dt}")
-    if not (math.isfinite(mass_scale) and mass_scale > 0):
-        raise ValueError(f"mass_scale must be > 0, got {mass_scale!r}")
-    if plant is not None and not isinstance(plant, PlantParams):
-        raise ValueError(f"plant must be a PlantParams, got {type(plant).__name__}")
-    if plant is None:
-        plant = PlantParams(m=lparams.m * mass_scale, J=lparams.J, g=lparams.g, eps=0.0 if eps is None else eps)
-    elif eps is not None:
-        plant = replace(plant, eps=float(eps))
-    if plant.motor_tau_s > 0.0 and dt > 0.5 * plant.motor_tau_s:
-        raise ValueError(f"dt={dt} must be <= motor_tau_s / 2 = {0.5 * plant.motor_tau_s} with a motor lag")
+    y0, sp, sw = _floats("x0", x0, 6), _floats("setpoints", setpoints), _floats("switch_times", switch_times)
+    n_steps, hold = _check_timing(sp, sw, z_d, t_end, dt, control_rate_hz)
+    plant = _plant_of(lparams, plant, eps, mass_scale, dt)
 
     # Segment boundaries in steps: segment i covers steps [k_i, k_{i+1}).
     ks = [round(s / dt) for s in sw] + [n_steps]
@@ -286,203 +297,98 @@ def _cmd_tuple(c) -> tuple[float, float, float, float]:
     return (c.u1, c.u2, _NAN if td is None else td, _NAN if tdd is None else tdd)
 
 
+def _integrate(refs, ks, y, step, keep):
+    """``y = step(k, ref, y)`` over the segments, ``keep(y)`` after each finite step.
+
+    Returns ``(steps done, last finite state, diverged step or None, reason or None)``: a non-finite state, or an
+    arithmetic error in the law or the plant (math.sin/cos of an infinite angle) after the first step, ends the run;
+    on the very first step an error cannot be divergence: a real error, re-raised.
+    """
+    isfinite = math.isfinite
+    k = 0
+    try:
+        for seg_i, ref in enumerate(refs):
+            while k < ks[seg_i + 1]:
+                y_next = step(k, ref, y)
+                k += 1
+                if not all(isfinite(v) for v in y_next):
+                    return k, y, k, "non-finite state"
+                y = y_next
+                keep(y)
+    except (ArithmeticError, ValueError) as exc:
+        if k == 0:
+            raise
+        return k, y, k + 1, f"{type(exc).__name__}: {exc}"
+    return k, y, None, None
+
+
+def _actuate(u1: float, u2: float, plant: PlantParams) -> tuple[float, float, bool]:
+    """(u1, u2) the motors make of a command through the per-motor limit (Eq. 8 both ways), and whether it clipped."""
+    f1, f2, clipped = saturate_motors(*mix(u1, u2, plant.l), plant.f_max)
+    a1, a2 = unmix(f1, f2, plant.l)
+    return a1, a2, clipped
+
+
 def _run_direct(compute, lp, plant: PlantParams, y0, refs, ks, dt, hold):
-    """Hot path without motor lag: 6 states, plain floats, RK4 inlined; optional per-motor clipping.
+    """Without motor lag: the body's 6 states, the command (clipped per motor if limited) drives the RK4 directly.
 
     Returns (states, commands, applied (u1, u2), law evaluations, clipped evaluations, diverged step or None,
     divergence reason or None).
     """
-    sin = math.sin
-    cos = math.cos
-    isfinite = math.isfinite
+    eom = coefficients(plant, drag=False)  # the scenario has always flown the paper's plant without SIH drag
     state_cls = _make_state
-    inv_m = 1.0 / plant.m
-    inv_j = 1.0 / plant.J
-    g = plant.g
-    eps = plant.eps
-    l = plant.l
-    f_max = plant.f_max
-    limited = f_max is not None
-    h2 = 0.5 * dt
-    h6 = dt / 6.0
-    x, xd, z, zd, th, thd = y0
+    limited = plant.f_max is not None
     ys = [y0]
     cmds = []
     uapp = []
-    n_eval = 0
-    n_clip = 0
-    diverged = None
-    reason = [None]
-    held = None  # (u1, u2) actually applied under ZOH
-    k = 0
+    n = [0, 0]  # law evaluations, clipped evaluations
+    box = [None, None, None]  # the segment's reference; under ZOH the held command tuple and (u1, u2)
+    first = [True]  # the stage being evaluated is a step's first (its command is the sample's)
 
-    def actuate(u1, u2):
-        f1, f2, clipped = saturate_motors(*mix(u1, u2, l), f_max)
-        a1, a2 = unmix(f1, f2, l)
-        return a1, a2, clipped
+    def law(t, x, xd, z, zd, th, thd):  # the law at one RK4 stage (continuous-time law)
+        c = compute(t, state_cls(x, xd, z, zd, th, thd), box[0], lp)
+        if first[0]:
+            cmds.append(_cmd_tuple(c))
+        u1, u2 = c.u1, c.u2
+        if limited:
+            u1, u2, clipped = _actuate(u1, u2, plant)
+            n[1] += clipped
+        if first[0]:
+            uapp.append((u1, u2))
+            first[0] = False
+        return u1, u2
 
-    try:
-        for seg_i, ref in enumerate(refs):
-            k_end = ks[seg_i + 1]
-            while k < k_end:
-                t = k * dt
-                if hold:
-                    if k % hold == 0:
-                        c = compute(t, state_cls(x, xd, z, zd, th, thd), ref, lp)
-                        n_eval += 1
-                        cmd = _cmd_tuple(c)
-                        a1, a2 = c.u1, c.u2
-                        if limited:
-                            a1, a2, clipped = actuate(a1, a2)
-                            n_clip += clipped
-                        held = (a1, a2)
-                    cmds.append(cmd)
-                    u1a, u2a = held
-                    uapp.append(held)
-                    # RK4 with the held command: four derivative evaluations of Eqs. 2-4.
-                    eu = eps * u2a
-                    tdd = u2a * inv_j
-                    s = sin(th)
-                    co = cos(th)
-                    k1xd = (-u1a * s + eu * co) * inv_m
-                    k1zd = (u1a * co + eu * s) * inv_m - g
-                    xd2 = xd + h2 * k1xd
-                    zd2 = zd + h2 * k1zd
-                    th2 = th + h2 * thd
-                    thd2 = thd + h2 * tdd
-                    s = sin(th2)
-                    co = cos(th2)
-                    k2xd = (-u1a * s + eu * co) * inv_m
-                    k2zd = (u1a * co + eu * s) * inv_m - g
-                    xd3 = xd + h2 * k2xd
-                    zd3 = zd + h2 * k2zd
-                    th3 = th + h2 * thd2
-                    thd3 = thd + h2 * tdd
-                    s = sin(th3)
-                    co = cos(th3)
-                    k3xd = (-u1a * s + eu * co) * inv_m
-                    k3zd = (u1a * co + eu * s) * inv_m - g
-                    xd4 = xd + dt * k3xd
-                    zd4 = zd + dt * k3zd
-                    th4 = th + dt * thd3
-                    thd4 = thd + dt * tdd
-                    s = sin(th4)
-                    co = cos(th4)
-                    k4xd = (-u1a * s + eu * co) * inv_m
-                    k4zd = (u1a * co + eu * s) * inv_m - g
-                    x += h6 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4)
-                    z += h6 * (zd + 2.0 * zd2 + 2.0 * zd3 + zd4)
-                    th += h6 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
-                    xd += h6 * (k1xd + 2.0 * k2xd + 2.0 * k3xd + k4xd)
-                    zd += h6 * (k1zd + 2.0 * k2zd + 2.0 * k3zd + k4zd)
-                    thd += dt * tdd
-                else:
-                    # Law at every stage (continuous-time law).
-                    c = compute(t, state_cls(x, xd, z, zd, th, thd), ref, lp)
-                    u1 = c.u1
-                    u2 = c.u2
-                    cmds.append(_cmd_tuple(c))
-                    if limited:
-                        u1, u2, clipped = actuate(u1, u2)
-                        n_clip += clipped
-                    uapp.append((u1, u2))
-                    s = sin(th)
-                    co = cos(th)
-                    eu = eps * u2
-                    k1xd = (-u1 * s + eu * co) * inv_m
-                    k1zd = (u1 * co + eu * s) * inv_m - g
-                    k1td = u2 * inv_j
-                    x2 = x + h2 * xd
-                    z2 = z + h2 * zd
-                    th2 = th + h2 * thd
-                    xd2 = xd + h2 * k1xd
-                    zd2 = zd + h2 * k1zd
-                    thd2 = thd + h2 * k1td
-                    tm = t + h2
-                    c = compute(tm, state_cls(x2, xd2, z2, zd2, th2, thd2), ref, lp)
-                    u1 = c.u1
-                    u2 = c.u2
-                    if limited:
-                        u1, u2, clipped = actuate(u1, u2)
-                        n_clip += clipped
-                    s = sin(th2)
-                    co = cos(th2)
-                    eu = eps * u2
-                    k2xd = (-u1 * s + eu * co) * inv_m
-                    k2zd = (u1 * co + eu * s) * inv_m - g
-                    k2td = u2 * inv_j
-                    x3 = x + h2 * xd2
-                    z3 = z + h2 * zd2
-                    th3 = th + h2 * thd2
-                    xd3 = xd + h2 * k2xd
-                    zd3 = zd + h2 * k2zd
-                    thd3 = thd + h2 * k2td
-                    c = compute(tm, state_cls(x3, xd3, z3, zd3, th3, thd3), ref, lp)
-                    u1 = c.u1
-                    u2 = c.u2
-                    if limited:
-                        u1, u2, clipped = actuate(u1, u2)
-                        n_clip += clipped
-                    s = sin(th3)
-                    co = cos(th3)
-                    eu = eps * u2
-                    k3xd = (-u1 * s + eu * co) * inv_m
-                    k3zd = (u1 * co + eu * s) * inv_m - g
-                    k3td = u2 * inv_j
-                    x4 = x + dt * xd3
-                    z4 = z + dt * zd3
-                    th4 = th + dt * thd3
-                    xd4 = xd + dt * k3xd
-                    zd4 = zd + dt * k3zd
-                    thd4 = thd + dt * k3td
-                    c = compute(t + dt, state_cls(x4, xd4, z4, zd4, th4, thd4), ref, lp)
-                    u1 = c.u1
-                    u2 = c.u2
-                    if limited:
-                        u1, u2, clipped = actuate(u1, u2)
-                        n_clip += clipped
-                    s = sin(th4)
-                    co = cos(th4)
-                    eu = eps * u2
-                    k4xd = (-u1 * s + eu * co) * inv_m
-                    k4zd = (u1 * co + eu * s) * inv_m - g
-                    k4td = u2 * inv_j
-                    n_eval += 4
-                    x += h6 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4)
-                    z += h6 * (zd + 2.0 * zd2 + 2.0 * zd3 + zd4)
-                    th += h6 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4)
-                    xd += h6 * (k1xd + 2.0 * k2xd + 2.0 * k3xd + k4xd)
-                    zd += h6 * (k1zd + 2.0 * k2zd + 2.0 * k3zd + k4zd)
-                    thd += h6 * (k1td + 2.0 * k2td + 2.0 * k3td + k4td)
-                k += 1
-                y = (x, xd, z, zd, th, thd)
-                if not (isfinite(x) and isfinite(z) and isfinite(th)) or not (
-                    isfinite(xd) and isfinite(zd) and isfinite(thd)
-                ):
-                    diverged = k
-                    reason[0] = "non-finite state"
-                    break
-                ys.append(y)
-            if diverged is not None:
-                break
-    except (ArithmeticError, ValueError) as exc:
-        # The law overflowed or divided by zero, or math.sin/cos got an infinite angle: the run has diverged.
-        # On the very first step it cannot be divergence: a real error, re-raised.
-        if k == 0:
-            raise
-        diverged = k + 1
-        reason[0] = f"{type(exc).__name__}: {exc}"
-    if diverged is None:
-        # Command at the final sample, for the records.
+    def step(k, ref, y):
+        box[0] = ref
+        t = k * dt
+        if not hold:
+            first[0] = True
+            y = rk4_body(eom, t, y, dt, law)
+            n[0] += 4
+            return y
+        if k % hold == 0:
+            c = compute(t, state_cls(*y), ref, lp)
+            n[0] += 1
+            box[1] = _cmd_tuple(c)
+            a1, a2 = c.u1, c.u2
+            if limited:
+                a1, a2, clipped = _actuate(a1, a2, plant)
+                n[1] += clipped
+            box[2] = (a1, a2)
+        cmds.append(box[1])
+        uapp.append(box[2])
+        return rk4_body(eom, t, y, dt, box[2])
+
+    k, y, diverged, reason = _integrate(refs, ks, y0, step, ys.append)
+    if diverged is None:  # the command at the final sample, for the records
         if hold and k % hold != 0:
-            cmds.append(cmd)
-            uapp.append(held)
+            cmds.append(box[1])
+            uapp.append(box[2])
         else:
             try:
-                c = compute(k * dt, state_cls(x, xd, z, zd, th, thd), refs[-1], lp)
+                c = compute(k * dt, state_cls(*y), refs[-1], lp)
                 cmds.append(_cmd_tuple(c))
-                a1, a2 = (actuate(c.u1, c.u2)[:2]) if limited else (c.u1, c.u2)
-                uapp.append((a1, a2))
+                uapp.append(_actuate(c.u1, c.u2, plant)[:2] if limited else (c.u1, c.u2))
             except ArithmeticError:
                 cmds.append((_NAN,) * 4)
                 uapp.append((_NAN, _NAN))
@@ -492,110 +398,62 @@ def _run_direct(compute, lp, plant: PlantParams, y0, refs, ks, dt, hold):
         if len(cmds) < len(ys):
             cmds.append((_NAN,) * 4)
             uapp.append((_NAN, _NAN))
-    return ys, cmds, uapp, n_eval, n_clip, diverged, reason[0]
+    return ys, cmds, uapp, n[0], n[1], diverged, reason
 
 
 def _run_lagged(compute, lp, plant: PlantParams, y0, refs, ks, dt, hold):
-    """General path with motor lag: 8 states (body + front/rear motor forces), generic :func:`rk4_step`.
+    """With motor lag: 8 states (body + front/rear motor forces), :func:`sim_bridge.pvtol_dynamics.rk4_motors`.
 
     Motor forces start at the hover force (clipped to ``f_max``). Same returns as :func:`_run_direct`.
     """
     p = plant
-    tau = p.motor_tau_s
+    eom = coefficients(p, drag=False)
     l = p.l
-    f_max = p.f_max
-    g = p.g
-    inv_m = 1.0 / p.m
-    inv_j = 1.0 / p.J
-    eps = p.eps
-    sin = math.sin
-    cos = math.cos
-    hover = saturate_motors(p.hover_force_n, p.hover_force_n, f_max)[:2]
-    y = (*y0, *hover)
+    hover = saturate_motors(p.hover_force_n, p.hover_force_n, p.f_max)[:2]
     ys = [tuple(y0)]
     cmds = []
     uapp = [unmix(hover[0], hover[1], l)]
-    counters = [0, 0]  # evaluations, clipped
-    held = [None, None]  # motor command under ZOH
-    ref_box = [refs[0]]
-
-    def motor_cmd(t, s):
-        c = compute(t, PlanarState(s[0], s[1], s[2], s[3], s[4], s[5]), ref_box[0], lp)
-        counters[0] += 1
-        f1c, f2c, clipped = saturate_motors(*mix(c.u1, c.u2, l), f_max)
-        counters[1] += clipped
-        return c, f1c, f2c
-
-    def body(s, f1c, f2c):
-        f1, f2 = s[6], s[7]
-        u1 = f1 + f2
-        u2 = l * (f1 - f2)
-        th = s[4]
-        sn = sin(th)
-        co = cos(th)
-        eu = eps * u2
-        return (
-            s[1],
-            (-u1 * sn + eu * co) * inv_m,
-            s[3],
-            (u1 * co + eu * sn) * inv_m - g,
-            s[5],
-            u2 * inv_j,
-            (f1c - f1) / tau,
-            (f2c - f2) / tau,
-        )
-
+    n = [0, 0]  # law evaluations, clipped evaluations
+    box = [refs[0], None, None]  # the segment's reference; under ZOH the held command tuple and motor commands
     first = [None]  # the stage-1 command of the current step, recorded as the sample's command
 
-    def fun_cont(t, s):
-        c, f1c, f2c = motor_cmd(t, s)
+    def motor_cmd(t, x, xd, z, zd, th, thd):
+        c = compute(t, PlanarState(x, xd, z, zd, th, thd), box[0], lp)
+        n[0] += 1
+        f1c, f2c, clipped = saturate_motors(*mix(c.u1, c.u2, l), p.f_max)
+        n[1] += clipped
         if first[0] is None:
             first[0] = c
-        return body(s, f1c, f2c)
+        return f1c, f2c
 
-    def fun_held(_t, s):
-        return body(s, held[0], held[1])
+    def step(k, ref, y):
+        box[0] = ref
+        t = k * dt
+        first[0] = None
+        if hold:
+            if k % hold == 0:
+                box[2] = motor_cmd(t, *y[:6])
+                box[1] = _cmd_tuple(first[0])
+            cmds.append(box[1])
+            return rk4_motors(eom, l, p.motor_tau_s, t, y, dt, box[2])
+        y = rk4_motors(eom, l, p.motor_tau_s, t, y, dt, motor_cmd)
+        cmds.append(_cmd_tuple(first[0]))
+        return y
 
-    k = 0
-    diverged = None
-    reason = [None]
-    try:
-        for seg_i, ref in enumerate(refs):
-            ref_box[0] = ref
-            while k < ks[seg_i + 1]:
-                t = k * dt
-                if hold:
-                    if k % hold == 0:
-                        c, held[0], held[1] = motor_cmd(t, y)
-                        cmd = _cmd_tuple(c)
-                    cmds.append(cmd)
-                    y = rk4_step(fun_held, t, y, dt)
-                else:
-                    first[0] = None
-                    y_next = rk4_step(fun_cont, t, y, dt)
-                    cmds.append(_cmd_tuple(first[0]))
-                    y = y_next
-                k += 1
-                if not all(math.isfinite(v) for v in y):
-                    diverged = k
-                    reason[0] = "non-finite state"
-                    break
-                ys.append(y[:6])
-                uapp.append(unmix(y[6], y[7], l))
-            if diverged is not None:
-                break
-    except (ArithmeticError, ValueError) as exc:
-        if k == 0:
-            raise
-        diverged = k + 1
-        reason[0] = f"{type(exc).__name__}: {exc}"
+    def keep(y):
+        ys.append(y[:6])
+        uapp.append(unmix(y[6], y[7], l))
+
+    k, _, diverged, _reason = _integrate(refs, ks, (*y0, *hover), step, keep)
+    if diverged is None:
+        box[0] = refs[-1]
     del cmds[len(ys) :]
     if len(cmds) < len(ys):
         try:
             if diverged is None and hold and k % hold != 0:
-                cmds.append(cmd)
+                cmds.append(box[1])
             else:
-                cmds.append(_cmd_tuple(compute(k * dt, PlanarState(*ys[-1]), ref_box[0], lp)))
+                cmds.append(_cmd_tuple(compute(k * dt, PlanarState(*ys[-1]), box[0], lp)))
         except ArithmeticError:
             cmds.append((_NAN,) * 4)
-    return ys, cmds, uapp, counters[0], counters[1], diverged, reason[0]
+    return ys, cmds, uapp, n[0], n[1], diverged, _reason

@@ -150,7 +150,8 @@ def test_motor_lag_path_converges_to_the_direct_path(standin_law):
 
 @pytest.mark.parametrize("plant", [PlantParams(), PlantParams(f_max=6.0, motor_tau_s=0.03)])
 def test_zoh_scenario_matches_a_manual_loop_over_plant_step(standin_law, plant):
-    """The scenario's integrators and the stateful Plant are one model: same trajectory under a ZOH law."""
+    """The scenario's integrators and the stateful Plant are one model (sim_bridge.pvtol_dynamics): under a ZOH law
+    the same trajectory, float for float."""
     dt, hold, n = 1e-3, 4, 2000
     r = run_scenario(
         standin_law,
@@ -172,7 +173,7 @@ def test_zoh_scenario_matches_a_manual_loop_over_plant_step(standin_law, plant):
             c = standin_law.compute(k * dt, pl.state, ref, p)
         pl.step(c.u1, c.u2, dt)
         states.append(pl.state.as_tuple())
-    assert_allclose(r.state, np.array(states), atol=1e-9)
+    assert np.array_equal(r.state, np.array(states))
 
 
 def test_law_objects_and_param_objects_are_accepted(standin_law):
