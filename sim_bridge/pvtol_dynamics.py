@@ -159,7 +159,8 @@ def rk4_motors(k: Coefficients, l: float, tau: float, t: float, y: Sequence[floa
     if not callable(f_cmd):  # held: the motors do not depend on the body, their stages come first
         (a1, a2, a3, a4), f1_new = lag_stages(f1, f_cmd[0], tau, h)
         (b1, b2, b3, b4), f2_new = lag_stages(f2, f_cmd[1], tau, h)
-        stages = ((a1 + b1, l * (a1 - b1)), (a2 + b2, l * (a2 - b2)), (a3 + b3, l * (a3 - b3)), (a4 + b4, l * (a4 - b4)))
+        stages = ((a1 + b1, l * (a1 - b1)), (a2 + b2, l * (a2 - b2)), (a3 + b3, l * (a3 - b3)),
+                  (a4 + b4, l * (a4 - b4)))
         return (*rk4_body(k, t, y[:6], h, stages), f1_new, f2_new)
     h2 = 0.5 * h
     stage = [f1, f2]  # the motor forces of the stage being evaluated

@@ -5,10 +5,10 @@ Defaults: start at x = -2 m, z = 1 m, at rest and level; z_d = 1 m; x set-points
 continuous-time law: 4 evaluations per step); ``control_rate_hz`` instead computes the command once per control
 period at the sampled state and holds it (zero-order hold), as a digital controller would.
 
-The plant is :mod:`sim_bridge.plant` (Eqs. 2-4), integrated by :mod:`sim_bridge.pvtol_dynamics` (the vehicle's kernel). Unless a :class:`~sim_bridge.plant.PlantParams` is given, it is
-built from the law's own parameters (``m``, ``J``, ``g``: an exact model) with ``eps`` (default 0), no motor limit
-and no motor lag, i.e. the paper's ideal model. ``mass_scale`` makes the plant heavier or lighter than the law
-believes (a thrust/mass mismatch).
+The plant is :mod:`sim_bridge.plant` (Eqs. 2-4), integrated by :mod:`sim_bridge.pvtol_dynamics` (the vehicle's
+kernel). Unless a :class:`~sim_bridge.plant.PlantParams` is given, it is built from the law's own parameters (``m``,
+``J``, ``g``: an exact model) with ``eps`` (default 0), no motor limit and no motor lag, i.e. the paper's ideal
+model. ``mass_scale`` makes the plant heavier or lighter than the law believes (a thrust/mass mismatch).
 
 Set-points switch at step boundaries: every stage of the step starting at ``t_k`` sees the set-point active at
 ``t_k``; switch times are rounded to the nearest step.
