@@ -42,13 +42,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.exceptions import InvalidMagic
-from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.records import Message
 
 from interfaces.pose_json import POSE_SCHEMA, POSE_SCHEMA_NAME, pose_to_json
 from interfaces.pose_wire import PoseSample, pose_key
+from offboard.mcap_file import McapFileWriter, McapRecords, compression_type
 
 CONFIG_TOPIC = "/pvtol/config"
 TICK_TOPIC = "/pvtol/tick"
@@ -131,16 +129,14 @@ class FlightLogWriter:
     closed). Counters: ``queued``, ``written``, ``dropped``; ``error``: the exception that stopped the writer.
     """
 
-    def __init__(self, path: Path, file, writer: Writer, schema_ids: dict[str, int], channel_ids: dict[str, int],
-                 queue_size: int, flush_interval_s: float, tee=None) -> None:
+    def __init__(self, path: Path, file, writer: McapFileWriter, queue_size: int, flush_interval_s: float,
+                 tee=None) -> None:
         self.path = path
         self._tee = tee
         """``tee(topic, schema_name, schema_data, payload, log_time_ns)``: every written message mirrored (a live
         view, ``tools.foxglove_live``), called on the writer thread; it must not raise."""
         self._file = file
         self._mcap = writer
-        self._schema_ids = schema_ids
-        self._channels = channel_ids
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self._flush_interval_s = flush_interval_s
         self._wake = threading.Event()  # set early when the queue fills up, and on close
@@ -170,9 +166,7 @@ class FlightLogWriter:
             raise ValueError(f"queue_size must be a positive integer, got {queue_size!r}")
         if not (0 < flush_interval_s <= 0.2):
             raise ValueError(f"flush_interval_s must be in (0, 0.2] s, got {flush_interval_s!r}")
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}.get(compression)
-        if comp is None:
-            raise ValueError(f"compression must be 'zstd', 'lz4' or 'none', got {compression!r}")
+        compression_type(compression)  # a bad name fails before the file is created
         if path.is_dir():
             raise OSError(errno.EISDIR, f"flight log path {str(path)!r} is a directory", str(path))
         try:
@@ -185,17 +179,15 @@ class FlightLogWriter:
             if free < min_free_bytes:
                 raise OSError(errno.ENOSPC, f"flight log {str(path)!r}: only {free} bytes free "
                                             f"(< {min_free_bytes})", str(path))
-            writer = Writer(f, chunk_size=1 << 20, compression=comp)
-            writer.start(profile="", library="pvtol offboard.flight_log")
-            schema_ids = {
-                POSE_SCHEMA_NAME: writer.register_schema(POSE_SCHEMA_NAME, SCHEMA_ENCODING, encode_json(POSE_SCHEMA))
-            }
-            channel_ids = {}
+            writer = McapFileWriter(f, library="pvtol offboard.flight_log", compression=compression,
+                                    chunk_size=1 << 20, flush_interval_s=flush_interval_s,
+                                    message_encoding=MESSAGE_ENCODING)
+            writer.schema(POSE_SCHEMA_NAME, SCHEMA_ENCODING, encode_json(POSE_SCHEMA))
             for topic, (name, description) in _OBJECT_SCHEMAS.items():
                 schema = {"title": name, "description": description, "type": "object",
                           "additionalProperties": True}
-                schema_ids[name] = writer.register_schema(name, SCHEMA_ENCODING, encode_json(schema))
-                channel_ids[topic] = writer.register_channel(topic, MESSAGE_ENCODING, schema_ids[name])
+                writer.schema(name, SCHEMA_ENCODING, encode_json(schema))
+                writer.channel(topic, name)
             writer.flush()
             os.fsync(f.fileno())  # once: proves the file system takes writes before we arm
         except OSError as exc:
@@ -205,7 +197,7 @@ class FlightLogWriter:
                 raise
             raise OSError(exc.errno, f"cannot write flight log {str(path)!r}: {exc.strerror or exc}", str(path)) \
                 from None
-        return cls(path, f, writer, schema_ids, channel_ids, queue_size, flush_interval_s, tee)
+        return cls(path, f, writer, queue_size, flush_interval_s, tee)
 
     def __enter__(self) -> FlightLogWriter:
         return self
@@ -258,13 +250,9 @@ class FlightLogWriter:
 
     # ------------------------------------------------------------------------------------------ writer thread
     def _channel(self, topic: str) -> int:
-        cid = self._channels.get(topic)
-        if cid is None:
-            body = topic.split("/")[2]
-            pose_key(body)  # validates the body name
-            cid = self._mcap.register_channel(topic, MESSAGE_ENCODING, self._schema_ids[POSE_SCHEMA_NAME])
-            self._channels[topic] = cid
-        return cid
+        if topic.startswith("/mocap/"):
+            pose_key(topic.split("/")[2])  # validates the body name
+        return self._mcap.channel(topic, POSE_SCHEMA_NAME)
 
     def _write(self, item) -> None:
         topic, payload, log_time, publish_time, seq = item
@@ -309,10 +297,9 @@ class FlightLogWriter:
                     self._mcap.flush()
                     pending = 0
                 last_flush = time.monotonic()
-            self._mcap.add_metadata(METADATA_NAME, {"queued": str(self.queued), "written": str(self.written),
-                                                    "dropped": str(self.dropped)})
+            self._mcap.metadata(METADATA_NAME, {"queued": str(self.queued), "written": str(self.written),
+                                                "dropped": str(self.dropped)})
             self._mcap.finish()
-            self._file.flush()
         except BaseException as exc:  # noqa: BLE001 - disk full etc.: remember it, the loop keeps flying
             self.error = exc
             while True:  # count what can no longer be written
@@ -369,59 +356,33 @@ def read_flight_log(path: str | Path) -> FlightLog:
     if not path.is_file():
         raise ValueError(f"flight log {str(path)!r} does not exist")
     log = FlightLog()
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    complete = started = False
-    with open(path, "rb") as f:
-        records = StreamReader(f, record_size_limit=1 << 30).records
-        while True:
-            try:
-                rec = next(records)
-            except StopIteration:
-                complete = True
-                break
-            except InvalidMagic:
-                raise ValueError(f"{path}: not an MCAP file (bad magic bytes)") from None
-            except Exception as exc:  # noqa: BLE001 - a torn record fails in library-specific ways
-                if not started:
-                    raise ValueError(f"{path}: not a readable MCAP file ({exc.__class__.__name__})") from None
-                break  # the tear a killed writer leaves: keep everything before it
-            started = True
-            if isinstance(rec, Header):
-                continue
-            if isinstance(rec, Schema):
-                schemas[rec.id] = rec
-            elif isinstance(rec, Channel):
-                channels[rec.id] = rec
-            elif isinstance(rec, Metadata):
-                log.metadata[rec.name] = dict(rec.metadata)
-            elif isinstance(rec, Message):
-                ch = channels.get(rec.channel_id)
-                if ch is None:
-                    log.skipped += 1
-                    continue
-                try:
-                    msg = json.loads(rec.data)
-                except (ValueError, UnicodeDecodeError):
-                    log.skipped += 1
-                    continue
-                topic = ch.topic
-                if topic == CONFIG_TOPIC:
-                    log.config = msg
-                    continue
-                if topic == TICK_TOPIC:
-                    kind = "ticks"
-                elif topic == EVENT_TOPIC:
-                    kind = "events"
-                elif topic.startswith("/mocap/") and topic.endswith("/pose"):
-                    kind = "poses"
-                else:
-                    log.skipped += 1
-                    continue
-                getattr(log, kind).append(msg)
-                log.log_times_ns[kind].append(rec.log_time)
-            elif isinstance(rec, Footer):
-                complete = True
-                break
-    log.truncated = not complete
+    records = McapRecords(path, metadata=log.metadata)
+    for rec in records:
+        if not isinstance(rec, Message):
+            continue
+        ch = records.channels.get(rec.channel_id)
+        if ch is None:
+            log.skipped += 1
+            continue
+        try:
+            msg = json.loads(rec.data)
+        except (ValueError, UnicodeDecodeError):
+            log.skipped += 1
+            continue
+        topic = ch.topic
+        if topic == CONFIG_TOPIC:
+            log.config = msg
+            continue
+        if topic == TICK_TOPIC:
+            kind = "ticks"
+        elif topic == EVENT_TOPIC:
+            kind = "events"
+        elif topic.startswith("/mocap/") and topic.endswith("/pose"):
+            kind = "poses"
+        else:
+            log.skipped += 1
+            continue
+        getattr(log, kind).append(msg)
+        log.log_times_ns[kind].append(rec.log_time)
+    log.truncated = records.truncated
     return log

@@ -104,8 +104,8 @@ class McapFileWriter:
     """Chunked MCAP on an open binary ``file`` (the caller owns and closes it), flushed to the OS on demand.
 
     ``schema(name, encoding, data)`` registers a schema once by name; ``channel(topic, schema_name)`` registers a
-    channel the first time its topic is seen; ``add`` appends a message; ``flush`` / ``flush_if_due`` hand what is
-    buffered to the OS; ``finish`` writes the summary (indexes, statistics) and the footer.
+    channel the first time its topic is seen; ``add_message`` appends a message; ``flush`` / ``flush_if_due`` hand
+    what is buffered to the OS; ``finish`` writes the summary (indexes, statistics) and the footer.
     """
 
     def __init__(self, file, *, library: str, compression: str = "zstd", chunk_size: int = 1 << 20,
@@ -134,9 +134,10 @@ class McapFileWriter:
             self._channels[topic] = cid
         return cid
 
-    def add(self, channel_id: int, log_time_ns: int, publish_time_ns: int, data: bytes, sequence: int = 0) -> None:
-        self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, publish_time=publish_time_ns,
-                                 data=data, sequence=sequence)
+    def add_message(self, *, channel_id: int, log_time: int, publish_time: int, data: bytes, sequence: int = 0) -> None:
+        """Append one message (times in ns; ``mcap.writer.Writer.add_message``'s keywords)."""
+        self._writer.add_message(channel_id=channel_id, log_time=log_time, publish_time=publish_time, data=data,
+                                 sequence=sequence)
         self.pending += 1
 
     def metadata(self, name: str, values: Mapping[str, str]) -> None:

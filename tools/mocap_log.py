@@ -14,18 +14,15 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.exceptions import InvalidMagic
-from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.records import Message
 
 from interfaces.pose_json import POSE_SCHEMA, POSE_SCHEMA_NAME
 from interfaces.pose_wire import IDENTITY_Q, PoseSample, pose_key
+from offboard.mcap_file import McapFileWriter, McapRecords, compression_type
 
 SCHEMA_NAME = POSE_SCHEMA_NAME
 MESSAGE_ENCODING = "json"
@@ -154,24 +151,18 @@ class MocapLogWriter:
     ) -> None:
         if flush_interval_s <= 0:
             raise ValueError(f"flush_interval_s must be > 0, got {flush_interval_s}")
-        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}.get(compression)
-        if comp is None:
-            raise ValueError(f"compression must be zstd, lz4 or none, got {compression!r}")
+        compression_type(compression)  # a bad name fails before the file is created
         self.path = Path(path)
         self._file = open(self.path, "wb")  # noqa: SIM115 (closed in close())
-        self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp)
-        self._writer.start(profile="", library="pvtol mocap_log")
-        self._schema_id = self._writer.register_schema(
-            SCHEMA_NAME, SCHEMA_ENCODING, json.dumps(SCHEMA, separators=(",", ":")).encode()
-        )
-        self._channels: dict[str, int] = {}
-        self._flush_interval_s = flush_interval_s
-        self._last_flush = time.monotonic()
-        self._pending = 0
+        self._writer = McapFileWriter(self._file, library="pvtol mocap_log", compression=compression,
+                                      chunk_size=chunk_size, flush_interval_s=flush_interval_s,
+                                      message_encoding=MESSAGE_ENCODING)
+        self._writer.schema(SCHEMA_NAME, SCHEMA_ENCODING, json.dumps(SCHEMA, separators=(",", ":")).encode())
+        self._channels: dict[str, int] = {}  # by body: the topic is checked once
         self.count = 0
         self.closed = False
         if metadata:
-            self._writer.add_metadata(METADATA_NAME, {str(k): str(v) for k, v in metadata.items()})
+            self._writer.metadata(METADATA_NAME, metadata)
         self.flush()
 
     def __enter__(self) -> MocapLogWriter:
@@ -180,16 +171,11 @@ class MocapLogWriter:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _channel(self, body: str) -> int:
-        cid = self._channels.get(body)
-        if cid is None:
-            cid = self._writer.register_channel(topic_for(body), MESSAGE_ENCODING, self._schema_id)
-            self._channels[body] = cid
-        return cid
-
     def write(self, record: MocapRecord, *, log_time_ns: int | None = None) -> None:
         """Append one sample. ``log_time_ns`` defaults to the receive time (pass the capture time for imports)."""
-        cid = self._channel(record.body)
+        cid = self._channels.get(record.body)
+        if cid is None:
+            cid = self._channels[record.body] = self._writer.channel(topic_for(record.body), SCHEMA_NAME)
         data = _encode_json(record)
         self._writer.add_message(
             channel_id=cid,
@@ -199,7 +185,6 @@ class MocapLogWriter:
             sequence=record.seq & 0xFFFFFFFF,
         )
         self.count += 1
-        self._pending += 1
         self.flush_if_due()
 
     def write_all(self, records: Iterable[MocapRecord], *, log_time: str = "receive") -> int:
@@ -213,19 +198,13 @@ class MocapLogWriter:
         return n
 
     def flush_if_due(self, now: float | None = None) -> bool:
-        now = time.monotonic() if now is None else now
-        if self._pending and now - self._last_flush >= self._flush_interval_s:
-            self.flush()
-            return True
-        return False
+        return False if self.closed else self._writer.flush_if_due(now)
 
     def flush(self) -> None:
         """Close the open chunk and hand everything to the OS (no fsync: a killed process loses nothing flushed)."""
         if self.closed:
             return
         self._writer.flush()
-        self._pending = 0
-        self._last_flush = time.monotonic()
 
     def close(self) -> None:
         """Write the summary (indexes, statistics) and close the file."""
@@ -274,49 +253,20 @@ def iter_mocap_records(path: str | Path, *, state: dict | None = None) -> Iterat
     st.setdefault("truncated", False)
     st.setdefault("skipped", 0)
     st.setdefault("metadata", {})
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
-    complete = False
-    started = False
-    with open(path, "rb") as f:
-        reader = StreamReader(f, record_size_limit=1 << 30)
-        records = reader.records
-        while True:
-            try:
-                rec = next(records)
-            except StopIteration:
-                complete = True
-                break
-            except InvalidMagic:
-                raise ValueError(f"{path}: not an MCAP file (bad magic bytes)") from None
-            except Exception as exc:  # noqa: BLE001 - a torn chunk fails in library-specific ways
-                # A torn last record is what a killed writer leaves: keep everything before it.
-                if not started:
-                    raise ValueError(f"{path}: not a readable MCAP file ({exc.__class__.__name__})") from None
-                break
-            started = True
-            if isinstance(rec, Header):
-                continue
-            if isinstance(rec, Schema):
-                schemas[rec.id] = rec
-            elif isinstance(rec, Channel):
-                channels[rec.id] = rec
-            elif isinstance(rec, Metadata):
-                st["metadata"][rec.name] = dict(rec.metadata)
-            elif isinstance(rec, Message):
-                ch = channels.get(rec.channel_id)
-                sc = schemas.get(ch.schema_id) if ch is not None else None
-                if ch is None or sc is None or sc.name != SCHEMA_NAME or body_from_topic(ch.topic) is None:
-                    st["skipped"] += 1
-                    continue
-                try:
-                    yield MocapRecord.from_json(json.loads(rec.data))
-                except (ValueError, KeyError, TypeError):
-                    st["skipped"] += 1
-            elif isinstance(rec, Footer):
-                complete = True
-                break
-    st["truncated"] = not complete
+    records = McapRecords(path, metadata=st["metadata"])
+    for rec in records:
+        if not isinstance(rec, Message):
+            continue
+        ch = records.channels.get(rec.channel_id)
+        sc = records.schema_of(ch)
+        if ch is None or sc is None or sc.name != SCHEMA_NAME or body_from_topic(ch.topic) is None:
+            st["skipped"] += 1
+            continue
+        try:
+            yield MocapRecord.from_json(json.loads(rec.data))
+        except (ValueError, KeyError, TypeError):
+            st["skipped"] += 1
+    st["truncated"] = records.truncated
 
 
 def read_mocap_log(path: str | Path) -> MocapLog:

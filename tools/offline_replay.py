@@ -81,9 +81,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Protocol
 
-from mcap.exceptions import InvalidMagic
-from mcap.records import Channel, Footer, Message, Metadata
-from mcap.stream_reader import StreamReader
+from mcap.records import Message
 
 from controllers.registry import get as get_law
 from controllers.types import Command, Reference
@@ -93,6 +91,7 @@ from offboard.config import OffboardConfig, config_from_dict, config_to_dict
 from offboard.estimator import PlanarEstimate, PlanarEstimator
 from offboard.flight_log import CONFIG_TOPIC, EVENT_TOPIC, TICK_TOPIC, FlightLogWriter
 from offboard.flight_state import FlightState
+from offboard.mcap_file import McapRecords
 from offboard.missions import Mission, load_mission
 from offboard.setpoint import AttitudeSetpoint
 from tools.mocap_log import MocapRecord, body_from_topic
@@ -228,42 +227,20 @@ def iter_log_messages(path: str | Path, state: dict) -> Iterator[tuple[str, dict
     torn end. ``state`` receives ``truncated`` (set once the iteration ends) and ``metadata`` (MCAP metadata records
     by name). ``offboard.flight_log.read_flight_log`` reads everything into lists by topic; this streams, and keeps
     the interleaving (which poses the loop consumed before which tick). ``ValueError`` if it is not MCAP."""
-    path = Path(path)
-    channels: dict[int, Channel] = {}
     state["truncated"] = True
-    state.setdefault("metadata", {})
-    started = False
-    with open(path, "rb") as f:
-        records = StreamReader(f, record_size_limit=1 << 30).records
-        while True:
-            try:
-                rec = next(records)
-            except StopIteration:
-                state["truncated"] = False
-                return
-            except InvalidMagic:
-                raise ValueError(f"{path}: not an MCAP file (bad magic bytes)") from None
-            except Exception as exc:  # noqa: BLE001 - a torn record fails in library-specific ways
-                if not started:
-                    raise ValueError(f"{path}: not a readable MCAP file ({exc.__class__.__name__})") from None
-                return
-            started = True
-            if isinstance(rec, Channel):
-                channels[rec.id] = rec
-            elif isinstance(rec, Metadata):
-                state["metadata"][rec.name] = dict(rec.metadata)
-            elif isinstance(rec, Message):
-                ch = channels.get(rec.channel_id)
-                if ch is None:
-                    continue
-                try:
-                    msg = json.loads(rec.data)
-                except (ValueError, UnicodeDecodeError):
-                    continue
-                yield ch.topic, msg, rec.log_time
-            elif isinstance(rec, Footer):
-                state["truncated"] = False
-                return
+    records = McapRecords(path, metadata=state.setdefault("metadata", {}))
+    for rec in records:
+        if not isinstance(rec, Message):
+            continue
+        ch = records.channels.get(rec.channel_id)
+        if ch is None:
+            continue
+        try:
+            msg = json.loads(rec.data)
+        except (ValueError, UnicodeDecodeError):
+            continue
+        yield ch.topic, msg, rec.log_time
+    state["truncated"] = records.truncated
 
 
 def _drop_none(d):

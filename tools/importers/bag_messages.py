@@ -16,10 +16,10 @@ import re
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from mcap.exceptions import InvalidMagic
-from mcap.records import Channel, Footer, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from offboard.mcap_file import McapRecords
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 ROSBAG1_MAGIC = b"#ROSBAG V2.0"
@@ -137,49 +137,30 @@ def _iter_mcap(files: list[Path], wanted, state) -> Iterator[tuple[str, str, int
     typestore = get_typestore(Stores.LATEST)
     counts: dict[str, int] = {}
     for file in files:
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
-        complete = False
-        with open(file, "rb") as f:
-            records = StreamReader(f, record_size_limit=1 << 30).records
-            while True:
-                try:
-                    rec = next(records)
-                except StopIteration:
-                    complete = True
-                    break
-                except InvalidMagic:
-                    raise ValueError(f"{file.name}: not an MCAP file (bad magic bytes)") from None
-                except Exception:  # noqa: BLE001 - a torn record fails in library-specific ways
-                    break
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = rec
-                    sc = schemas.get(rec.schema_id)
-                    if sc is not None:
-                        state["topics"][rec.topic] = sc.name
-                        if wanted(sc.name) and sc.encoding == "ros2msg" and sc.data:
-                            register_schema(typestore, sc.name, sc.data.decode())
-                elif isinstance(rec, Message):
-                    ch = channels.get(rec.channel_id)
-                    sc = schemas.get(ch.schema_id) if ch is not None else None
-                    if sc is None or not wanted(sc.name):
-                        continue
-                    if ch.message_encoding != "cdr":
-                        raise ValueError(f"{file.name}: topic {ch.topic}: message encoding "
-                                         f"{ch.message_encoding!r} is not cdr")
-                    n = counts.get(ch.topic, 0)
-                    counts[ch.topic] = n + 1
-                    try:
-                        msg = typestore.deserialize_cdr(rec.data, sc.name)
-                    except Exception as exc:  # noqa: BLE001 - rosbags raises several error types
-                        raise ValueError(f"{file.name}: topic {ch.topic}, message {n}: does not decode as "
-                                         f"{sc.name} ({exc.__class__.__name__})") from None
-                    yield ch.topic, sc.name, int(rec.log_time), n, msg
-                elif isinstance(rec, Footer):
-                    complete = True
-                    break
-        if not complete:
+        records = McapRecords(file, label=file.name, strict_start=False)
+        for rec in records:
+            if isinstance(rec, Channel):
+                sc = records.schema_of(rec)
+                if sc is not None:
+                    state["topics"][rec.topic] = sc.name
+                    if wanted(sc.name) and sc.encoding == "ros2msg" and sc.data:
+                        register_schema(typestore, sc.name, sc.data.decode())
+                continue
+            ch = records.channels.get(rec.channel_id)
+            sc = records.schema_of(ch)
+            if sc is None or not wanted(sc.name):
+                continue
+            if ch.message_encoding != "cdr":
+                raise ValueError(f"{file.name}: topic {ch.topic}: message encoding "
+                                 f"{ch.message_encoding!r} is not cdr")
+            n = counts.get(ch.topic, 0)
+            counts[ch.topic] = n + 1
+            try:
+                msg = typestore.deserialize_cdr(rec.data, sc.name)
+            except Exception as exc:  # noqa: BLE001 - rosbags raises several error types
+                raise ValueError(f"{file.name}: topic {ch.topic}, message {n}: does not decode as "
+                                 f"{sc.name} ({exc.__class__.__name__})") from None
+            yield ch.topic, sc.name, int(rec.log_time), n, msg
+        if records.truncated:
             state["truncated"] = True
             state.setdefault("torn_file", file.name)
