@@ -44,13 +44,8 @@ def replay_mocap(path: Path, messages: list, truncated: bool, controller: str, p
         raise ValueError(f"mission_start_s must be >= 0, got {mission_start_s!r}")
     mission_obj = load_mission("paper" if mission is None else mission) if mission is None or isinstance(
         mission, str | Path) else mission
-    base = OffboardConfig()
-    # The law on recorded poses, open loop: nothing to learn a hover thrust or a disturbance from (offboard.assist).
-    cfg = with_law(replace(base, body=body, rate_hz=float(rate_hz) if rate_hz is not None else base.rate_hz,
-                            estimator=replace(base.estimator, attitude_source="mocap"),
-                            assist=replace(base.assist, enabled=False)), controller, params)
     hover = DEFAULT_HOVER_THRUST if hover_thrust is None else float(hover_thrust)
-    cfg = replace(cfg, thrust=replace(cfg.thrust, hover_thrust=hover))
+    cfg = _mocap_config(body, rate_hz, hover, controller, params)
     ctl = OfflineController(cfg, hover)
     estimator = PlanarEstimator(cfg.estimator, cfg.psi_line)
     result = OfflineResult(path, None, "mocap", cfg.controller, cfg.params, None, None, truncated=truncated)
@@ -121,6 +116,17 @@ def replay_mocap(path: Path, messages: list, truncated: bool, controller: str, p
         result.warnings.append(f"no tick in the mission window (mission start {mission_start_s} s, log "
                                f"{t_end:.2f} s long): nothing replayed")
     return result
+
+
+def _mocap_config(body: str, rate_hz: float | None, hover: float, controller: str, params: str | None
+                  ) -> OffboardConfig:
+    """The default config flying ``body`` at ``rate_hz`` with the attitude from the mocap quaternion."""
+    base = OffboardConfig()
+    # The law on recorded poses, open loop: nothing to learn a hover thrust or a disturbance from (offboard.assist).
+    cfg = with_law(replace(base, body=body, rate_hz=float(rate_hz) if rate_hz is not None else base.rate_hz,
+                           estimator=replace(base.estimator, attitude_source="mocap"),
+                           assist=replace(base.assist, enabled=False)), controller, params)
+    return replace(cfg, thrust=replace(cfg.thrust, hover_thrust=hover))
 
 
 def _mocap_tick(t: float, index: int, t_phase: float, est, ref, last_pose: PoseSample | None, t0_ns: int,
