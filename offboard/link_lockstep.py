@@ -6,8 +6,7 @@ ATTITUDE that follows it; the loop's ticker (``offboard.ticker.LockstepTicker``)
 until the vehicle's next ATTITUDE, reads its ``lk_pose_seq``, ticks, and answers with
 ``MavlinkLink.send_setpoint(sp, time_boot_ms=T_ms)``.
 
-The wire name is this side's one copy of the fact (the simulated vehicle's is ``sim_bridge.telemetry_messages``);
-it moves to ``interfaces/`` with the other autopilot wire facts.
+The wire names are ``interfaces.lockstep_wire``'s, the one copy both ends read.
 """
 
 from __future__ import annotations
@@ -15,14 +14,16 @@ from __future__ import annotations
 import time
 from typing import TYPE_CHECKING
 
+from interfaces.lockstep_wire import LK_POSE_SEQ_NAME, LK_POSE_SEQ_NAMES
+
 if TYPE_CHECKING:
     from offboard.link_telemetry import Telemetry
     from offboard.link_types import Attitude
 
-LK_POSE_SEQ_NAME = "lk_pose_seq"
-"""Lockstep NAMED_VALUE_INT name (contracts.md). ``NAMED_VALUE_INT.name`` is char[10], so on the wire it is
-truncated to ``"lk_pose_se"``; both spellings are accepted."""
-LK_WIRE_NAMES = (LK_POSE_SEQ_NAME, LK_POSE_SEQ_NAME[:10])
+__all__ = ["LockstepSync", "LK_POSE_SEQ_NAME", "LK_WIRE_NAMES"]
+
+LK_WIRE_NAMES = LK_POSE_SEQ_NAMES
+"""The spellings the link accepts (``interfaces.lockstep_wire.LK_POSE_SEQ_NAMES``)."""
 
 
 class LockstepSync:
