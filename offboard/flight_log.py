@@ -350,39 +350,56 @@ class FlightLog:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
 
 
-def read_flight_log(path: str | Path) -> FlightLog:
-    """Read a flight log, tolerating a truncated file. ``ValueError`` if ``path`` is missing or not MCAP."""
+def read_flight_log(path: str | Path, *, raw: tuple[str, ...] = ()) -> FlightLog:
+    """Read a flight log, tolerating a truncated file. ``ValueError`` if ``path`` is missing or not MCAP.
+
+    ``raw``: kinds (``"ticks"``, ``"events"``, ``"poses"``) whose messages are kept as their JSON bytes, not decoded
+    (for a reader that needs few of them: decoding every tick is most of the cost of reading a log); ``skipped``
+    then does not count those that would not decode."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"flight log {str(path)!r} does not exist")
     log = FlightLog()
     records = McapRecords(path, metadata=log.metadata)
+    kinds: dict[int, str | None] = {}  # channel id -> kind (None: the config, "" another topic)
     for rec in records:
         if not isinstance(rec, Message):
             continue
-        ch = records.channels.get(rec.channel_id)
-        if ch is None:
-            log.skipped += 1
-            continue
-        try:
-            msg = json.loads(rec.data)
-        except (ValueError, UnicodeDecodeError):
-            log.skipped += 1
-            continue
-        topic = ch.topic
-        if topic == CONFIG_TOPIC:
+        kind = kinds.get(rec.channel_id)
+        if kind is None and rec.channel_id not in kinds:
+            ch = records.channels.get(rec.channel_id)
+            if ch is None:
+                log.skipped += 1
+                continue
+            kind = kinds[rec.channel_id] = _kind(ch.topic)
+        if kind in raw:
+            msg = rec.data
+        else:
+            try:
+                msg = json.loads(rec.data)
+            except (ValueError, UnicodeDecodeError):
+                log.skipped += 1
+                continue
+        if kind is None:
             log.config = msg
             continue
-        if topic == TICK_TOPIC:
-            kind = "ticks"
-        elif topic == EVENT_TOPIC:
-            kind = "events"
-        elif topic.startswith("/mocap/") and topic.endswith("/pose"):
-            kind = "poses"
-        else:
+        if not kind:
             log.skipped += 1
             continue
         getattr(log, kind).append(msg)
         log.log_times_ns[kind].append(rec.log_time)
     log.truncated = records.truncated
     return log
+
+
+def _kind(topic: str) -> str | None:
+    """The ``FlightLog`` list a topic's messages go to; None for the config, "" for a topic of no list."""
+    if topic == CONFIG_TOPIC:
+        return None
+    if topic == TICK_TOPIC:
+        return "ticks"
+    if topic == EVENT_TOPIC:
+        return "events"
+    if topic.startswith("/mocap/") and topic.endswith("/pose"):
+        return "poses"
+    return ""

@@ -18,13 +18,17 @@ Here, not in ``interfaces/``: that package is pure (no files, no clocks) and thi
 
 from __future__ import annotations
 
+import struct
 import time
 from collections.abc import Iterator, Mapping
+from io import BytesIO
 from pathlib import Path
 
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import InvalidMagic
-from mcap.records import Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, get_chunk_data_stream
 from mcap.writer import CompressionType, Writer
 
 __all__ = ["McapRecords", "McapFileWriter", "compression_type", "RECORD_SIZE_LIMIT"]
@@ -41,6 +45,37 @@ def compression_type(name: str) -> CompressionType:
     if comp is None:
         raise ValueError(f"compression must be 'zstd', 'lz4' or 'none', got {name!r}")
     return comp
+
+
+_RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+
+
+def _chunk_records(chunk: Chunk) -> list[Channel | Message | Schema]:
+    """The records inside ``chunk``, as ``mcap.stream_reader.breakup_chunk`` returns them, parsed with ``struct``
+    from the decompressed bytes instead of its stream object: its per-field reads were a third of reading a flight
+    log (a Message record is a fixed 22-byte head and its data). A record running past the chunk's end is an error,
+    as the library's read of it would be (the caller treats it as a torn file)."""
+    stream, size = get_chunk_data_stream(chunk)  # decompressed
+    data = stream.read(size)
+    out: list[Channel | Message | Schema] = []
+    pos, end = 0, len(data)
+    while pos < end:
+        opcode, length = _RECORD_HEAD.unpack_from(data, pos)
+        pos += 9
+        stop = pos + length
+        if stop > end:
+            raise ValueError("chunk record runs past the chunk")
+        if opcode == Opcode.MESSAGE:
+            channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(data, pos)
+            out.append(Message(channel_id=channel_id, log_time=log_time, data=data[pos + 22:stop],
+                               publish_time=publish_time, sequence=sequence))
+        elif opcode == Opcode.CHANNEL:
+            out.append(Channel.read(ReadDataStream(BytesIO(data[pos:stop]))))
+        elif opcode == Opcode.SCHEMA:
+            out.append(Schema.read(ReadDataStream(BytesIO(data[pos:stop]))))
+        pos = stop  # other record types inside a chunk are skipped, as the library does
+    return out
 
 
 class McapRecords:
@@ -69,10 +104,18 @@ class McapRecords:
     def __iter__(self) -> Iterator[Channel | Message]:
         started = False
         with open(self.path, "rb") as f:
-            records = StreamReader(f, record_size_limit=RECORD_SIZE_LIMIT).records
+            # Chunks come whole (emit_chunks) and are broken up here (_chunk_records); a chunk that does not break
+            # up is a tear, as when the library broke it up inside next()
+            records = StreamReader(f, emit_chunks=True, record_size_limit=RECORD_SIZE_LIMIT).records
+            in_chunk: Iterator = iter(())
             while True:
                 try:
-                    rec = next(records)
+                    rec = next(in_chunk, None)
+                    if rec is None:
+                        rec = next(records)
+                        if isinstance(rec, Chunk):
+                            in_chunk = iter(_chunk_records(rec))
+                            continue
                 except StopIteration:
                     self.truncated = False
                     return

@@ -170,7 +170,7 @@ def log_facts(log_path: str | Path, window_s: float = 3.0) -> dict:
     from offboard.flight_log import read_flight_log
 
     try:
-        log = read_flight_log(log_path)
+        log = read_flight_log(log_path, raw=("ticks", "poses"))
     except (ValueError, OSError) as exc:
         return {"transitions": [], "end_reason": f"log unreadable: {exc}", "steady_z_error_m": None}
     transitions = [f"t={e.get('t', 0):.2f} {e['from']}->{e['to']}: {e.get('reason', '')}"
@@ -180,13 +180,45 @@ def log_facts(log_path: str | Path, window_s: float = 3.0) -> dict:
     if end_reason is None:  # ended before TAKEOFF: the first step towards the end
         end_reason = next((e.get("reason") for e in log.events if e.get("type") == "vehicle_lost"
                            or (e.get("type") == "state" and e.get("to") in ENDING_STATES)), None)
-    ticks = [tk for tk in log.ticks if tk.get("state") in FLIGHT_STATES and tk.get("estimate") and tk.get("reference")]
-    steady = None
-    if ticks:
+    errs = _window_errors(log, window_s)
+    return {"transitions": transitions, "end_reason": end_reason,
+            "steady_z_error_m": float(np.mean(errs)) if errs else None}
+
+
+def _flight_tick(data: bytes) -> dict | None:
+    """A tick (JSON bytes) of TAKEOFF/MISSION with an estimate and a reference, decoded; None otherwise."""
+    try:
+        tk = json.loads(data)
+    except (ValueError, UnicodeDecodeError):
+        return None
+    return tk if tk.get("state") in FLIGHT_STATES and tk.get("estimate") and tk.get("reference") else None
+
+
+def _window_errors(log, window_s: float) -> list[float]:
+    """``z - z_d`` of the TAKEOFF/MISSION ticks within ``window_s`` of the last one, in log order.
+
+    Decoding every tick was most of the cost of a campaign flight's summary, so when the log times of the ticks
+    strictly increase in a lockstep log (they are the ticks' sim times, rounded to ns: so ``t`` does too), the ticks
+    are decoded from the end back to the first one before the window; otherwise all of them."""
+    raw = log.ticks
+    times = log.log_times_ns["ticks"]
+    lockstep = isinstance(log.config, dict) and log.config.get("lockstep") is True
+    if not (lockstep and all(a < b for a, b in zip(times, times[1:], strict=False))):
+        ticks = [tk for tk in map(_flight_tick, raw) if tk is not None]
+        if not ticks:
+            return []
         t_end = ticks[-1]["t"]
-        errs = [tk["estimate"]["z"] - tk["reference"]["z_d"] for tk in ticks if tk["t"] >= t_end - window_s]
-        steady = float(np.mean(errs))
-    return {"transitions": transitions, "end_reason": end_reason, "steady_z_error_m": steady}
-
-
-
+        return [tk["estimate"]["z"] - tk["reference"]["z_d"] for tk in ticks if tk["t"] >= t_end - window_s]
+    errs: list[float] = []
+    t_end = None
+    for data in reversed(raw):
+        tk = _flight_tick(data)
+        if tk is None:
+            continue
+        if t_end is None:
+            t_end = tk["t"]
+        if tk["t"] < t_end - window_s:
+            break
+        errs.append(tk["estimate"]["z"] - tk["reference"]["z_d"])
+    errs.reverse()
+    return errs
