@@ -35,7 +35,7 @@ class PlanarState:
         return cls(x, xdot, z, zdot, theta, thetadot)
 
     def is_finite(self) -> bool:
-        return all(math.isfinite(v) for v in self.as_tuple())
+        return all(map(math.isfinite, self.as_tuple()))
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,7 +77,7 @@ class Command:
     def is_finite(self) -> bool:
         values = [self.u1, self.u2]
         values += [v for v in (self.theta_d, self.thetadot_d) if v is not None]
-        return all(math.isfinite(v) for v in values)
+        return all(map(math.isfinite, values))
 
 
 @runtime_checkable

@@ -277,7 +277,7 @@ class AttitudeAlignment:
     def update(self, dt: float, roll_ap: float, pitch_ap: float, roll_mocap: float, pitch_mocap: float,
                rate: float) -> None:
         values = (dt, roll_ap, pitch_ap, roll_mocap, pitch_mocap, rate)
-        if not all(math.isfinite(v) for v in values) or dt <= 0:
+        if not all(map(math.isfinite, values)) or dt <= 0:
             return
         self._learn_rate_bias(dt, pitch_mocap, rate)
         if abs(rate) > self.max_rate:

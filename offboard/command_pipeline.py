@@ -19,12 +19,11 @@ Per autopilot (``flavour``), because the real ones differ (issue 10):
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 from controllers.registry import get as get_law
-from controllers.types import Command, Reference
+from controllers.types import Command, PlanarState, Reference
 from interfaces.frames import body_rates_from_euler_rates
 from offboard import autopilot_flavour as af
 from offboard.assist import (
@@ -177,8 +176,10 @@ class CommandPipeline:
         thetadot = est.state.thetadot - offset_rate
         if self.rate_observer is not None and self._rate_commanded is not None:
             thetadot = self.rate_observer.update(dt, thetadot, self._rate_commanded)
-        state = est.state if offset == 0.0 and thetadot == est.state.thetadot else dataclasses.replace(
-            est.state, theta=est.state.theta - offset, thetadot=thetadot)
+        s = est.state
+        # built directly, not with dataclasses.replace (which looks the fields up by name): once per tick
+        state = s if offset == 0.0 and thetadot == s.thetadot else PlanarState(
+            s.x, s.xdot, s.z, s.zdot, s.theta - offset, thetadot)
         try:
             cmd = law.compute(t_phase, state, ref, params)
         except LAW_ERRORS as exc:

@@ -182,8 +182,7 @@ class PlanarEstimate:
     pitch_mocap: float | None = None
 
     def is_finite(self) -> bool:
-        return self.state.is_finite() and all(math.isfinite(v) for v in (self.y_lat, self.y_lat_dot, self.roll,
-                                                                          self.yaw))
+        return self.state.is_finite() and all(map(math.isfinite, (self.y_lat, self.y_lat_dot, self.roll, self.yaw)))
 
     def as_dict(self) -> dict:
         s = self.state
@@ -250,12 +249,12 @@ class PlanarEstimator:
             if self._theta.initialized:
                 self._theta.predict_to(t)
             return "untracked"
-        xyz = planar_from_ned(tuple(float(v) for v in position_ned), self.psi_line)
-        if not all(math.isfinite(v) for v in xyz):
+        xyz = planar_from_ned(tuple(map(float, position_ned)), self.psi_line)
+        if not all(map(math.isfinite, xyz)):
             raise ValueError(f"position_ned must be finite, got {position_ned!r}")
         theta = None
         if q_frd_ned is not None:
-            self._mocap_roll, pitch, self._mocap_yaw = euler_from_quat(tuple(float(v) for v in q_frd_ned))
+            self._mocap_roll, pitch, self._mocap_yaw = euler_from_quat(tuple(map(float, q_frd_ned)))
             self._mocap_pitch = pitch
             if self.config.attitude_source == "mocap":
                 theta = pitch
@@ -291,7 +290,7 @@ class PlanarEstimator:
         """
         del rollspeed
         values = (t_s, roll, pitch, yaw, pitchspeed, yawspeed)
-        if not all(math.isfinite(v) for v in values):
+        if not all(map(math.isfinite, values)):
             raise ValueError(f"ATTITUDE values must be finite, got {values!r}")
         thetadot = pitchspeed * math.cos(roll) - yawspeed * math.sin(roll)
         cutoff = self.config.thetadot_cutoff_hz

@@ -109,8 +109,9 @@ class Geofence:
 
     def violation(self, x: float, y: float, z: float) -> str | None:
         """``None`` inside the box, else which bound is crossed."""
-        for axis, v in (("x", x), ("y", y), ("z", z)):
-            lo, hi = getattr(self, f"{axis}_min_m"), getattr(self, f"{axis}_max_m")
+        # bounds read directly, not by f-string name: this runs every tick of a flight
+        for axis, v, lo, hi in (("x", x, self.x_min_m, self.x_max_m), ("y", y, self.y_min_m, self.y_max_m),
+                                ("z", z, self.z_min_m, self.z_max_m)):
             if not v >= lo:  # also catches NaN
                 return f"{axis} = {v:.3f} m < {axis}_min_m = {lo} m"
             if v > hi:

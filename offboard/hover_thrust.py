@@ -42,7 +42,7 @@ class HoverThrustEstimator:
 
     def update(self, dt: float, z: float, zdot: float, thrust: float, theta: float, roll: float,
                clamped: bool) -> float:
-        if not (dt > 0 and all(math.isfinite(v) for v in (z, zdot, thrust, theta, roll))):
+        if not (dt > 0 and all(map(math.isfinite, (z, zdot, thrust, theta, roll)))):
             return self.value
         a = 0.0 if self._zdot_prev is None else (zdot - self._zdot_prev) / dt
         self._zdot_prev = zdot

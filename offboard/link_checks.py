@@ -29,7 +29,10 @@ UNIT_QUATERNION_TOLERANCE = 1e-3
 
 def finite_within(limit: float, *values: float) -> bool:
     isfinite = math.isfinite
-    return all(isfinite(v) and -limit <= v <= limit for v in values)
+    for v in values:  # noqa: SIM110 - a loop, not all(generator): this checks every ATTITUDE / LOCAL_POSITION_NED
+        if not (isfinite(v) and -limit <= v <= limit):
+            return False
+    return True
 
 
 def _attitude_ok(msg) -> bool:

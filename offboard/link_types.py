@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, fields
+from operator import attrgetter
 
 from interfaces.mavlink import mavlink
 
@@ -151,7 +152,11 @@ class MutableCounters:
             setattr(self, name, 0)
 
     def freeze(self) -> LinkCounters:
-        return LinkCounters(**{name: getattr(self, name) for name in self.__slots__})
+        # every link snapshot (each loop tick) freezes the counters: one C call reads them all, in field order
+        return LinkCounters(*_read_counters(self))
+
+
+_read_counters = attrgetter(*MutableCounters.__slots__)
 
 
 @dataclass(frozen=True, slots=True)

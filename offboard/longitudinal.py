@@ -99,7 +99,7 @@ def compose_attitude(theta_ref: float, y_lat: float, y_lat_dot: float, psi_line:
     mocap's), pitch = ``theta_ref``, yaw = ``psi_line + yaw_offset``, combined tilt limit, then
     ``quat_from_euler``."""
     values = (theta_ref, y_lat, y_lat_dot, psi_line, yaw_offset, roll_offset)
-    if not all(math.isfinite(v) for v in values):
+    if not all(map(math.isfinite, values)):
         raise ValueError(f"compose_attitude needs finite inputs, got {values!r}")
     roll = roll_setpoint(y_lat, y_lat_dot, gains) + roll_offset
     roll, pitch, limited = limit_combined_tilt(roll, theta_ref, tilt_max)

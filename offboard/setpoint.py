@@ -48,12 +48,12 @@ Rates = tuple[float, float, float]
 
 def _finite_tuple(name: str, values, n: int) -> tuple[float, ...]:
     try:
-        out = tuple(float(v) for v in values)
+        out = tuple(map(float, values))
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a sequence of {n} numbers, got {values!r}") from None
     if len(out) != n:
         raise ValueError(f"{name} must have {n} components, got {len(out)}")
-    if not all(math.isfinite(v) for v in out):
+    if not all(map(math.isfinite, out)):
         raise ValueError(f"{name} must be finite, got {out!r}")
     return out
 
@@ -74,7 +74,8 @@ class AttitudeSetpoint:
 
     def __post_init__(self) -> None:
         q = _finite_tuple("q_frd_ned", self.q_frd_ned, 4)
-        norm = math.sqrt(sum(c * c for c in q))
+        w, x, y, z = q
+        norm = math.sqrt(w * w + x * x + y * y + z * z)  # the sum() of the squares, in the same order
         if abs(norm - 1.0) > UNIT_QUATERNION_TOLERANCE:
             raise ValueError(f"q_frd_ned must be a unit quaternion, got |q| = {norm!r}")
         object.__setattr__(self, "q_frd_ned", q)
