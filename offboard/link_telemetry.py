@@ -31,6 +31,7 @@ from offboard.link_types import (
     LocalPosition,
     MutableCounters,
     StatusText,
+    link_snapshot,
 )
 from offboard.message_rates import MessageRate, MessageRates
 
@@ -185,33 +186,33 @@ class Telemetry:
             return None if rec is None else now - rec.t_rx
 
         hb_age = age(hb)
-        return LinkSnapshot(
-            t=now,
-            connected=hb_age is not None and hb_age < self.heartbeat_timeout_s,
-            heartbeat_age_s=hb_age,
-            flavour=self.flavour,
-            autopilot=None if hb is None else hb.autopilot,
-            vehicle_type=None if hb is None else hb.vehicle_type,
-            base_mode=None if hb is None else hb.base_mode,
-            custom_mode=None if hb is None else hb.custom_mode,
-            system_status=None if hb is None else hb.system_status,
-            armed=False if hb is None else hb.armed,
-            mode="UNKNOWN" if hb is None else hb.mode,
-            in_offboard=False if hb is None else hb.in_offboard,
-            landed_state=None if ext is None else ext.landed_state,
-            landed_state_name=None if ext is None else af.LANDED_STATE_NAMES.get(ext.landed_state, "UNKNOWN"),
-            attitude=att,
-            attitude_age_s=age(att),
-            attitude_q=attq,
-            attitude_q_age_s=age(attq),
-            local_position=lpos,
-            local_position_age_s=age(lpos),
-            statustexts=tuple(self.statustexts),
-            lk_pose_seq=None if att is None else att.lk_pose_seq,
-            timesync_rtt_s=None if ts is None else ts.rtt_s,
-            timesync_offset_ns=None if ts is None else ts.offset_ns,
-            counters=self.counters.freeze(),
-        )
+        return link_snapshot({  # one a tick: without the frozen dataclass's per-field __setattr__
+            "t": now,
+            "connected": hb_age is not None and hb_age < self.heartbeat_timeout_s,
+            "heartbeat_age_s": hb_age,
+            "flavour": self.flavour,
+            "autopilot": None if hb is None else hb.autopilot,
+            "vehicle_type": None if hb is None else hb.vehicle_type,
+            "base_mode": None if hb is None else hb.base_mode,
+            "custom_mode": None if hb is None else hb.custom_mode,
+            "system_status": None if hb is None else hb.system_status,
+            "armed": False if hb is None else hb.armed,
+            "mode": "UNKNOWN" if hb is None else hb.mode,
+            "in_offboard": False if hb is None else hb.in_offboard,
+            "landed_state": None if ext is None else ext.landed_state,
+            "landed_state_name": None if ext is None else af.LANDED_STATE_NAMES.get(ext.landed_state, "UNKNOWN"),
+            "attitude": att,
+            "attitude_age_s": age(att),
+            "attitude_q": attq,
+            "attitude_q_age_s": age(attq),
+            "local_position": lpos,
+            "local_position_age_s": age(lpos),
+            "statustexts": tuple(self.statustexts),
+            "lk_pose_seq": None if att is None else att.lk_pose_seq,
+            "timesync_rtt_s": None if ts is None else ts.rtt_s,
+            "timesync_offset_ns": None if ts is None else ts.offset_ns,
+            "counters": self.counters.freeze(),
+        })
 
     def message_rate(self, msg_id: int) -> MessageRate:
         """How often ``msg_id`` arrives from the target (count, rate over the last second, age; link clock)."""

@@ -112,9 +112,10 @@ class ExtendedStateRecord:
     t_rx: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class LinkCounters:
-    """Monotonic counters since the link opened."""
+    """Monotonic counters since the link opened. (No ``slots``: ``MutableCounters.freeze`` fills one in a single
+    ``__dict__`` assignment.)"""
 
     rx_bytes: int = 0
     rx_messages: int = 0  # accepted frames from the target system/component
@@ -152,16 +153,22 @@ class MutableCounters:
             setattr(self, name, 0)
 
     def freeze(self) -> LinkCounters:
-        # every link snapshot (each loop tick) freezes the counters: one C call reads them all, in field order
-        return LinkCounters(*_read_counters(self))
+        """The counters now, frozen. Every link snapshot (each loop tick) freezes them, and a frozen dataclass's
+        ``__init__`` sets each of its fields with ``object.__setattr__``, one C call each (~0.1-0.2 ms a tick on
+        a loaded machine): here one call reads them all and one sets the instance's ``__dict__`` (``LinkCounters``
+        has no ``__post_init__``; every field is given, so the result equals ``LinkCounters(**values)``)."""
+        frozen = object.__new__(LinkCounters)
+        object.__setattr__(frozen, "__dict__", dict(zip(self.__slots__, _read_counters(self), strict=True)))
+        return frozen
 
 
 _read_counters = attrgetter(*MutableCounters.__slots__)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class LinkSnapshot:
-    """Everything the loop reads from the vehicle, at time ``t`` [s, link clock]. Ages are ``t - t_rx``."""
+    """Everything the loop reads from the vehicle, at time ``t`` [s, link clock]. Ages are ``t - t_rx``. (No
+    ``slots``: the link builds one a tick with ``link_snapshot``.)"""
 
     t: float
     connected: bool  # a target heartbeat arrived within heartbeat_timeout_s
@@ -188,6 +195,22 @@ class LinkSnapshot:
     timesync_rtt_s: float | None
     timesync_offset_ns: int | None  # vehicle clock - our wire clock, from our own TIMESYNC requests
     counters: LinkCounters
+
+
+_SNAPSHOT_FIELDS = frozenset(f.name for f in fields(LinkSnapshot))
+
+
+def link_snapshot(values: dict) -> LinkSnapshot:
+    """The ``LinkSnapshot`` of ``values`` (every field by name; the dict becomes the snapshot's own).
+
+    The link takes one snapshot a loop tick, and a frozen dataclass's ``__init__`` sets each of its 25 fields with
+    ``object.__setattr__``, one C call each (~0.1 ms a tick on a loaded machine); this sets the instance's
+    ``__dict__`` in one. ``TypeError`` unless the names are exactly the fields (none has a default)."""
+    if values.keys() != _SNAPSHOT_FIELDS:
+        raise TypeError(f"LinkSnapshot fields differ: {sorted(values.keys() ^ _SNAPSHOT_FIELDS)}")
+    snap = object.__new__(LinkSnapshot)
+    object.__setattr__(snap, "__dict__", values)
+    return snap
 
 
 class AckResult(enum.Enum):
