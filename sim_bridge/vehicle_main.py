@@ -128,6 +128,9 @@ class SimVehicle:
         self._closed = False
         self._mocap_next_ns = 0
         self._error: BaseException | None = None
+        self.on_mocap = None
+        """``on_mocap(samples, t_world_ns, true_position_ned, true_q_frd_ned)``, on the vehicle thread after every
+        mocap update (``tools.foxglove_live``'s ``vehicle_tap``); it must not raise."""
         self._handlers = {
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self._on_set_attitude_target,
             M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
@@ -403,7 +406,9 @@ class SimVehicle:
         offset = self._world_offset_ns
         world_ns = t_ns + offset
         stamp = world_ns if self.lockstep else time.time_ns()
-        mocap.update(world_ns, pos, q, stamp)
+        samples = mocap.update(world_ns, pos, q, stamp)
+        if self.on_mocap is not None:
+            self.on_mocap(samples, world_ns, pos, q)
         self._mocap_next_ns = _mocap_next_event_ns(mocap) - offset
 
     def _await_mocap_subscriber(self, timeout_s: float = 1.0) -> None:
@@ -800,14 +805,16 @@ def _mocap_next_event_ns(mocap) -> int:
         return 0
 
 
-def run(cfg: VehicleConfig, *, stop_event: threading.Event | None = None) -> dict:
+def run(cfg: VehicleConfig, *, stop_event: threading.Event | None = None, on_mocap=None) -> dict:
     """Run the vehicle in the calling thread until ``stop_event`` is set; returns its statistics.
 
     Meant for a process of its own (``pvtol vehicle``): after setup it freezes the garbage collector's view of the
     objects that exist (``gc.freeze``), so a full collection no longer walks the ~40 000 module-level objects of
     pymavlink, Zenoh and numpy (14 ms each time otherwise, a visible hiccup in a lockstep run).
+    ``on_mocap``: see ``SimVehicle.on_mocap``.
     """
     vehicle = SimVehicle(cfg, stop_event=stop_event)
+    vehicle.on_mocap = on_mocap
     try:
         gc.collect()
         gc.freeze()

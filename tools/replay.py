@@ -27,6 +27,11 @@ Re-stamping on publish (what a subscriber sees):
   it continues monotonically across loops.
 
 Untracked samples are published as untracked payloads (zeros, identity quaternion, tracked flag clear).
+
+Live view (``pvtol replay --foxglove``): ``on_bodies(bodies)`` is called once the window is known and
+``on_publish(body, sample)`` right after each put, on the replay thread, with the sample as published. A direct call
+and not a Zenoh subscription of our own, which would match our publishers and so end the wait for a subscriber
+before the real one has matched.
 """
 
 from __future__ import annotations
@@ -41,7 +46,7 @@ from pathlib import Path
 
 import zenoh
 
-from interfaces.pose_wire import encode_pose, pose_key
+from interfaces.pose_wire import PoseSample, encode_pose, pose_key
 from interfaces.zenoh_session import make_config
 from tools.mocap_log import MocapRecord, read_mocap_log
 
@@ -241,12 +246,14 @@ def replay(
     stop_event: threading.Event | None = None,
     progress: Callable[[ReplayStats], None] | None = None,
     session: zenoh.Session | None = None,
+    on_publish: Callable[[str, PoseSample], None] | None = None,
+    on_bodies: Callable[[list[str]], None] | None = None,
 ) -> ReplayStats:
     """Replay ``cfg.log``; returns when the window (or the loops) is done or ``stop_event`` is set.
 
     ``progress`` is called from the replay thread every ``progress_interval_s``, only when the next sample is not
     due within 5 ms (so it never costs timing). ``session``: publish on an already open session instead of opening
-    one from the config's endpoints.
+    one from the config's endpoints. ``on_publish`` / ``on_bodies``: the live view's hooks (module docstring).
     """
     stop_event = stop_event if stop_event is not None else threading.Event()
     log = read_mocap_log(cfg.log)
@@ -254,8 +261,10 @@ def replay(
     stats = ReplayStats(
         window_samples=len(items), window_s=items[-1].offset_ns / 1e9, log_truncated=log.truncated, speed=cfg.speed
     )
+    if on_bodies is not None:
+        on_bodies(list(dict.fromkeys(it.body for it in items)))
     if session is not None:
-        _run(cfg, session, items, period_ns, seq_span, stats, stop_event, progress)
+        _run(cfg, session, items, period_ns, seq_span, stats, stop_event, progress, on_publish)
     else:
         try:
             zcfg = make_config(cfg.listen, cfg.connect, cfg.zenoh_config)
@@ -267,7 +276,7 @@ def replay(
         except Exception as exc:  # zenoh.ZError: address in use, bad config file, ...
             raise ValueError(f"cannot open the Zenoh session: {exc}") from None
         with own:
-            _run(cfg, own, items, period_ns, seq_span, stats, stop_event, progress)
+            _run(cfg, own, items, period_ns, seq_span, stats, stop_event, progress, on_publish)
     return stats
 
 
@@ -336,6 +345,7 @@ def _run(
     stats: ReplayStats,
     stop_event: threading.Event,
     progress: Callable[[ReplayStats], None] | None,
+    on_publish: Callable[[str, PoseSample], None] | None = None,
 ) -> None:
     bodies = list(dict.fromkeys(it.body for it in items))
     # Express (no batching) for timed replays: each sample leaves at once. Batching for max speed: throughput.
@@ -405,6 +415,8 @@ def _run(
                     t_publish_ns=now_rt(),
                 )
                 pubs[it.body].put(encode_pose(sample))
+                if on_publish is not None:
+                    on_publish(it.body, sample)
                 stats.published += 1
                 if stats.published & 0x1FF == 0:
                     checkpoints.append((perf_ns(), stats.published))

@@ -16,6 +16,7 @@ import threading
 from dataclasses import replace
 
 from controllers.registry import LAWS
+from tools.commands._foxglove import add_foxglove_argument, open_live_view
 
 
 def add_parser(subparsers) -> None:
@@ -36,8 +37,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--mission", help="'paper' (default), a t,x,z CSV trajectory or a mission TOML")
     p.add_argument("--rate", type=float, metavar="HZ", help="loop rate (default 250)")
     p.add_argument("--log", metavar="FILE", help="flight log (MCAP); default flight-<UTC time>.mcap")
-    p.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
-                   help="serve the flight log live to Foxglove (ws://127.0.0.1:PORT, default 8765) with a 3D scene")
+    add_foxglove_argument(p, "the flight log")
     p.add_argument("--lockstep", action="store_true", help="advance with the simulated vehicle's clock")
     p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (flags override it)")
     p.add_argument("--autopilot", choices=("auto", "px4", "ardupilot"), help="flavour (default: from heartbeat)")
@@ -219,14 +219,7 @@ def handler(args: argparse.Namespace) -> int:
     cfg = build_config(args)
     live = None
     if args.foxglove is not None:
-        try:
-            from tools.foxglove_live import LiveView
-
-            live = LiveView(args.foxglove, psi_line_rad=math.radians(cfg.psi_line_deg))
-        except Exception as exc:  # noqa: BLE001 - the server's own error types (port in use, ...)
-            print(f"pvtol fly: --foxglove {args.foxglove}: {exc}", file=sys.stderr)
-            return 2
-        print(f"foxglove: ws://127.0.0.1:{live.port}", file=sys.stderr)
+        live = open_live_view(args.foxglove, psi_line_rad=math.radians(cfg.psi_line_deg))
     abort, stop = AbortFlag(), StopFlag()
     old = {sig: signal.signal(sig, stop.trigger) for sig in (signal.SIGINT, signal.SIGTERM)}
     abort.watch_keys()

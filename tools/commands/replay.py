@@ -11,10 +11,12 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from functools import partial
 from pathlib import Path
 
 from controllers.registry import LAWS
 from interfaces.zenoh_session import DEFAULT_LISTEN
+from tools.commands._foxglove import add_foxglove_argument, open_live_view
 from tools.commands._progress import run_until_stopped
 from tools.commands.record import add_zenoh_arguments, zenoh_endpoints
 from tools.replay import DEFAULT_WAIT_SUBSCRIBER_S
@@ -70,6 +72,8 @@ def add_parser(subparsers) -> None:
                    "the wait and any body nobody subscribed to (0 = start at once)")
     p.add_argument("--no-wait-subscriber", action="store_true",
                    help="start at once (samples published before a subscriber matches are lost to it)")
+    add_foxglove_argument(p, "the replayed poses (the samples as published, not a Zenoh subscriber of its own, "
+                             "so the wait above still waits for yours)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     off = p.add_argument_group(
         "offline controller replay (--offline)",
@@ -100,6 +104,9 @@ def add_parser(subparsers) -> None:
 
 
 def handler(args: argparse.Namespace) -> int:
+    if args.foxglove is not None and (args.offline or args.lockstep):
+        raise ValueError("--foxglove serves the published poses: not with --offline or --lockstep (open the output "
+                         "flight log in Foxglove)")
     if args.lockstep:
         return lockstep_handler(args)
     if args.offline:
@@ -198,7 +205,15 @@ def publish_handler(args: argparse.Namespace) -> int:
         rename=parse_renames(args.body),
         wait_subscriber_s=wait_s,
     )
-    stats = run_until_stopped(replay, cfg, quiet=args.quiet)
+    if args.foxglove is None:
+        stats = run_until_stopped(replay, cfg, quiet=args.quiet)
+    else:
+        live = open_live_view(args.foxglove)
+        try:
+            stats = run_until_stopped(partial(replay, on_publish=live.pose, on_bodies=live.declare_bodies), cfg,
+                                      quiet=args.quiet)
+        finally:
+            live.close()
     speed = "max" if cfg.speed is None else f"{cfg.speed:g}x"
     line = (f"replayed {stats.published} samples ({stats.untracked} untracked) of {len(stats.per_body)} bodies, "
             f"{stats.loops_done} pass(es), {stats.wall_s:.2f} s wall at {speed}: {stats.rate_hz:.0f} samples/s, "

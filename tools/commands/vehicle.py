@@ -12,6 +12,8 @@ import logging
 import signal
 import threading
 
+from tools.commands._foxglove import add_foxglove_argument, open_live_view
+
 _LEVELS = ("debug", "info", "warning", "error")
 
 
@@ -52,6 +54,7 @@ def add_parser(subparsers) -> None:
         "--require-signing", action="store_true",
         help="with a key, drop unsigned, badly signed and replayed frames (counted)",
     )
+    add_foxglove_argument(p, "the published mocap poses and the true pose")
     p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (see the README)")
     p.add_argument("--log-level", choices=_LEVELS, default="info")
     p.add_argument("--json", action="store_true", help="print the run statistics as JSON on exit")
@@ -112,6 +115,11 @@ def handler(args: argparse.Namespace) -> int:
     from sim_bridge.vehicle_main import run
 
     cfg = build_config(args)
+    live = None
+    if args.foxglove is not None:
+        if not cfg.mocap.enabled:
+            raise ValueError("--foxglove shows the mocap stream and the true pose at its instants: drop --no-mocap")
+        live = open_live_view(args.foxglove, psi_line_rad=cfg.psi_line_rad)
     logging.basicConfig(level=getattr(logging, args.log_level.upper()), format="%(asctime)s %(name)s: %(message)s")
     stop = threading.Event()
 
@@ -121,8 +129,10 @@ def handler(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        stats = run(cfg, stop_event=stop)
+        stats = run(cfg, stop_event=stop, on_mocap=None if live is None else live.vehicle_tap(cfg.mocap.body))
     finally:
+        if live is not None:
+            live.close()
         for s, h in previous.items():
             signal.signal(s, h)
     if args.json:
