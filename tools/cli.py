@@ -20,6 +20,7 @@ SUBCOMMANDS = (
     "mocap_from_mavlink",
     "mocap_bridge",
     "natnet_server",
+    "qtm_server",
     "fly",
     "demo",
     "record",
