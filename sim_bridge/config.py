@@ -159,12 +159,15 @@ class MocapConfig:
     swap) or, with duration_s = 0, for good (a re-zeroed rigid body)."""
     transport: str = "zenoh"
     """"zenoh": native v1 poses on mocap/<body>/pose; "natnet": streamed as OptiTrack Motive does over UDP
-    (sim_bridge/natnet_server.py), for ``pvtol mocap-bridge`` to put on Zenoh."""
+    (sim_bridge/natnet_server.py), for ``pvtol mocap-bridge`` to put on Zenoh; "qtm": served as Qualisys QTM does
+    (QTM RT protocol, sim_bridge/qtm_server.py)."""
     natnet_host: str = "127.0.0.1"
     natnet_port: int = 1510
     """NatNet command port (0: any free port, logged)."""
     natnet_multicast: bool = False
     natnet_version: str = "4.1"
+    qtm_port: int = 22222
+    """QTM base port (the RT port is base + 1; 0: any free port, logged)."""
 
     def pose_jumps(self) -> tuple[tuple, ...]:
         """``jumps`` as ``sim_bridge.mocap_emulator.PoseJump`` arguments (t_start_s, duration_s or None, dx_m,
@@ -206,9 +209,10 @@ class MocapConfig:
             raise ValueError(
                 f"occlusion_max_s must be >= occlusion_mean_s ({self.occlusion_mean_s!r}), got {self.occlusion_max_s!r}"
             )
-        if self.transport not in ("zenoh", "natnet"):
-            raise ValueError(f"transport must be zenoh or natnet, got {self.transport!r}")
+        if self.transport not in ("zenoh", "natnet", "qtm"):
+            raise ValueError(f"transport must be zenoh, natnet or qtm, got {self.transport!r}")
         _int(self, "natnet_port", 0, 65535)
+        _int(self, "qtm_port", 0, 65534)
         if not isinstance(self.natnet_multicast, bool):
             raise ValueError(f"natnet_multicast must be true or false, got {self.natnet_multicast!r}")
         if self.natnet_version not in ("3.0", "3.1", "4.0", "4.1"):

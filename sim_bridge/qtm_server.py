@@ -385,3 +385,58 @@ class QtmServer:
     def __exit__(self, *exc) -> None:
         self.close()
 
+
+
+class QtmMocapEmulator:
+    """The simulated vehicle's pose served as QTM serves it (``[mocap] transport = "qtm"``); ``MocapEmulator``'s
+    interface. ``MocapSampler`` (rate, latency, noise, dropouts, occlusions, jumps) then one frame per published
+    sample: frame number = the sample's seq, timestamp = its capture stamp [µs], the pose in QTM's Z-up axes (NaN when
+    untracked)."""
+
+    def __init__(self, body: str, sampler, *, frame: MocapFrame | None = None, **server) -> None:
+        self.body = body
+        self.key = f"qtm:{body}"
+        self.sampler = sampler
+        self.frame = frame or MocapFrame("zup")
+        self.server = QtmServer([body], frequency_hz=sampler.rate_hz, **server)
+
+    @property
+    def last_seq(self) -> int:
+        return self.sampler.last_seq
+
+    def wait_for_subscriber(self, timeout_s: float) -> bool:
+        return self.server.wait_for_client(timeout_s)
+
+    def update(self, t_sim_ns: int, position_ned: Vec3, q_frd_ned: Quat, stamp_ns: int,
+               publish_stamp_ns: int | None = None) -> list:
+        samples = self.sampler.step(t_sim_ns, position_ned, q_frd_ned, stamp_ns, publish_stamp_ns)
+        for s in samples:
+            pose = qtm_pose_from_ned(self.frame, s.position_ned, s.q_frd_ned) if s.tracked else None
+            self.server.send_frame(s.seq % (1 << 32), s.t_capture_ns // 1000, [pose])
+        return samples
+
+    def close(self) -> None:
+        self.server.close()
+
+    def __enter__(self) -> QtmMocapEmulator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_vehicle_qtm(cfg) -> QtmMocapEmulator:
+    """The vehicle's ``[mocap] transport = "qtm"`` stream (a ``VehicleConfig``): its sampler as the Zenoh emulator's,
+    on ``[mocap] natnet_host`` and the RT port ``qtm_port + 1``."""
+    from sim_bridge.mocap_emulator import MocapSampler
+
+    mc = cfg.mocap
+    sampler = MocapSampler(mc.rate_hz, mc.latency_s, mc.position_noise_m, mc.attitude_noise_rad, mc.dropouts,
+                           mc.seed, occlusion_rate_hz=mc.occlusion_rate_hz, occlusion_mean_s=mc.occlusion_mean_s,
+                           occlusion_max_s=mc.occlusion_max_s, occlusion_mode=mc.occlusion_mode,
+                           jumps=mc.pose_jumps(), psi_line_rad=cfg.psi_line_rad)
+    emulator = QtmMocapEmulator(mc.body, sampler, host=mc.natnet_host, port=mc.qtm_port + 1 if mc.qtm_port else 0)
+    s = emulator.server
+    log.info("mocap: QTM RT on %s:%d (base port %d), body %r at %.0f Hz", s.host, s.port, s.base_port, mc.body,
+             mc.rate_hz)
+    return emulator

@@ -196,6 +196,11 @@ class SimVehicle:
 
             self.mocap = open_vehicle_natnet(cfg)
             return
+        if cfg.mocap.transport == "qtm":
+            from sim_bridge.qtm_server import open_vehicle_qtm
+
+            self.mocap = open_vehicle_qtm(cfg)
+            return
         z = cfg.zenoh
         session = self._given_session
         if session is None:

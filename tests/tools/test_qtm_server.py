@@ -167,3 +167,65 @@ def test_log_through_the_emulator_and_libmotioncapture_into_mocap_input(tmp_path
         assert quat_close(s.q_frd_ned, poses[k][1], 2e-6)
     assert latest is not None and rejects["untracked"] >= 5 and accepted >= 100
     assert truth(0.0)[0] == poses[0][0]  # the log holds the known motion (write_log)
+
+
+@pytest.mark.xdist_group(name="qtm-udp-6734")
+def test_vehicle_mocap_qtm_through_libmotioncapture_and_qtm_rt(zenoh_endpoint):
+    """``pvtol vehicle --mocap qtm``: the simulated vehicle's pose as QTM serves it, read by both clients at once."""
+    pytest.importorskip("motioncapture")
+    from tests.conftest import free_udp_port
+
+    vehicle = subprocess.Popen([sys.executable, "-m", "tools.cli", "vehicle", "--mocap", "qtm", "--qtm-port", "0",
+                                "--mavlink", f"udpout:127.0.0.1:{free_udp_port()}", "--udp-local-port", "0"],
+                               stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+    try:
+        base = None
+        for _ in range(50):
+            m = re.search(r"QTM RT on 127\.0\.0\.1:(\d+) \(base port (\d+)\)", vehicle.stderr.readline())
+            if m:
+                port, base = int(m.group(1)), int(m.group(2))
+                break
+        assert base is not None and port == base + 1
+
+        async def read_qtm_rt():
+            conn = await qtm_rt.connect("127.0.0.1", port=port, version="1.25", timeout=5)
+            packets = []
+            done = asyncio.Event()
+
+            def on_packet(p):
+                packets.append(p)
+                if len(packets) >= 30:
+                    done.set()
+
+            await conn.stream_frames(components=["6d"], on_packet=on_packet)
+            await asyncio.wait_for(done.wait(), 20)
+            await conn.stream_frames_stop()
+            conn.disconnect()
+            return packets
+
+        packets = asyncio.run(read_qtm_rt())
+        cfg = MocapBridgeConfig(system="qualisys", server="127.0.0.1", port=base, bodies=(BodySpec.parse("pvtol"),),
+                                zenoh_listen=(zenoh_endpoint,), timeout_s=10.0, wait_subscriber_s=5.0)
+        with BridgeThread(cfg) as bridge, session_to(zenoh_endpoint) as session:
+            collector = Collector(session, ["pvtol"])
+            ok = collector.wait_for("pvtol", 60, timeout_s=20.0)
+            samples = list(collector.samples["pvtol"])
+            collector.close()
+    finally:
+        vehicle.terminate()
+        vehicle.wait(10)
+    assert ok, bridge.error
+    numbers = [p.framenumber for p in packets]
+    assert numbers == list(range(numbers[0], numbers[0] + len(numbers)))  # frame number = the mocap seq
+    # the timestamp is the sample's capture stamp (the wall clock in real time): 120 Hz on average
+    dt_us = [b.timestamp - a.timestamp for a, b in zip(packets, packets[1:], strict=False)]
+    assert all(d > 0 for d in dt_us) and abs(sum(dt_us) / len(dt_us) - 1e6 / 120) < 1e6 / 120 * 0.1
+    frame = system_frame("qualisys")
+    pos, mat = packets[-1].get_6d()[1][0]
+    w_x_y_z = Rotation.from_matrix(np.array(mat.matrix).reshape(3, 3).T).as_quat()
+    p_ned, q_ned = frame.to_ned(tuple(v / 1000.0 for v in pos), (w_x_y_z[3], *w_x_y_z[:3]))
+    # the vehicle sits on its pad, no mocap noise by default: both clients see one pose
+    assert all(s.tracked for s in samples)
+    for s in samples[-20:]:
+        assert max(abs(a - b) for a, b in zip(s.position_ned, p_ned, strict=True)) < 1e-5
+        assert quat_close(s.q_frd_ned, q_ned, 1e-5)

@@ -16,7 +16,7 @@ from tools.mocap_bridge.config import BodySpec, MocapBridgeConfig
 
 
 def test_config_and_cli():
-    with pytest.raises(ValueError, match="transport must be zenoh or natnet"):
+    with pytest.raises(ValueError, match="transport must be zenoh, natnet or qtm"):
         MocapConfig(transport="udp")
     with pytest.raises(ValueError, match="natnet_version must be"):
         MocapConfig(transport="natnet", natnet_version="2.9")

@@ -39,11 +39,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("--body", metavar="NAME", help="mocap body name (key mocap/NAME/pose, default pvtol)")
     p.add_argument("--mocap-rate", type=float, metavar="HZ", help="mocap rate (default 120)")
     p.add_argument("--no-mocap", action="store_true", help="do not publish mocap (no Zenoh session)")
-    p.add_argument("--mocap", choices=("zenoh", "natnet"), default=None,
-                   help="mocap transport: zenoh (native poses, default) or natnet (streamed as OptiTrack Motive "
-                        "does, for pvtol mocap-bridge)")
+    p.add_argument("--mocap", choices=("zenoh", "natnet", "qtm"), default=None,
+                   help="mocap transport: zenoh (native poses, default), natnet (streamed as OptiTrack Motive "
+                        "does) or qtm (served as Qualisys QTM does), for pvtol mocap-bridge")
     p.add_argument("--natnet-port", type=int, metavar="N", help="NatNet command port (default 1510)")
     p.add_argument("--natnet-multicast", action="store_true", help="stream NatNet multicast (default unicast)")
+    p.add_argument("--qtm-port", type=int, metavar="N", help="QTM base port (default 22222: RT port 22223)")
     p.add_argument("--physics-rate", type=float, metavar="HZ", help="physics steps per simulated second (default 1000)")
     p.add_argument("--lockstep", action="store_true", help="lockstep with the offboard loop (docs/contracts.md)")
     p.add_argument(
@@ -99,6 +100,8 @@ def build_config(args: argparse.Namespace):
         mocap["natnet_port"] = args.natnet_port
     if args.natnet_multicast:
         mocap["natnet_multicast"] = True
+    if args.qtm_port is not None:
+        mocap["qtm_port"] = args.qtm_port
     if mocap:
         over["mocap"] = mocap
     if args.physics_rate is not None:
