@@ -229,3 +229,36 @@ def test_vehicle_mocap_qtm_through_libmotioncapture_and_qtm_rt(zenoh_endpoint):
     for s in samples[-20:]:
         assert max(abs(a - b) for a, b in zip(s.position_ned, p_ned, strict=True)) < 1e-5
         assert quat_close(s.q_frd_ned, q_ned, 1e-5)
+
+
+@pytest.mark.xdist_group(name="qtm-udp-6734")
+def test_bridge_ends_with_one_line_when_qtm_goes_away(tmp_path, zenoh_endpoint):
+    """libmotioncapture cannot follow a QTM that went away (its waitForNextFrame loops on the dead connection): the
+    bridge says so and exits 1 after --timeout, instead of "reconnecting" for ever. Both are processes here: the
+    library's thread never returns, so it must not be in the test's process."""
+    pytest.importorskip("motioncapture")
+    write_log(tmp_path / "log.mcap", bodies=("quad",), n=240, untracked=())
+    server = subprocess.Popen([sys.executable, "-m", "tools.cli", "qtm-server", str(tmp_path / "log.mcap"),
+                               "--port", "0", "--loop"], stdout=subprocess.PIPE, text=True)
+    bridge = None
+    try:
+        base = int(re.search(r"base port (\d+)", server.stdout.readline()).group(1))
+        bridge = subprocess.Popen([sys.executable, "-m", "tools.cli", "mocap-bridge", "--system", "qualisys",
+                                   "--server", "127.0.0.1", "--port", str(base), "--body", "quad", "--zenoh-listen",
+                                   zenoh_endpoint, "--timeout", "2", "--status", "0.5"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        first = bridge.stdout.readline()  # a status line: frames are flowing
+        assert "quad" in first and "Hz" in first, first
+        server.terminate()
+        server.wait(10)
+        out, err = bridge.communicate(timeout=30)
+    finally:
+        for p in (server, bridge):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+    assert bridge.returncode == 1, (out, err)
+    last = out.strip().splitlines()[-1]  # the bridge writes its lines, the error too, on stdout
+    assert "Traceback" not in err + out
+    assert last.startswith("pvtol mocap-bridge: no frame from the qualisys server 127.0.0.1 for ")
+    assert "cannot reconnect: start the bridge again" in last

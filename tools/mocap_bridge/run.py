@@ -4,7 +4,8 @@
 ``MocapBridgeError`` (one line, for the CLI) when the source cannot open, when no frame arrives within
 ``cfg.timeout_s`` of the start (the message says what was heard: no server info, server info but no frames, frames
 that do not decode), or for an unsupported NatNet version. After the first frame, a silent mocap is not an error:
-the source reconnects (NatNet: NAT_CONNECT every second) and the status line says how long it has been silent.
+the source reconnects (NatNet: NAT_CONNECT every second) and the status line says how long it has been silent; a
+source that cannot reconnect (libmotioncapture's) raises ``MocapBridgeError`` after ``cfg.timeout_s`` of silence.
 """
 
 from __future__ import annotations
@@ -82,6 +83,8 @@ def _loop(cfg, source, publisher: PosePublisher, stop, on_status) -> dict:
                 t_last_frame = now
             elif t_last_frame is None and now - t0 >= cfg.timeout_s:
                 raise MocapBridgeError(f"nothing within {cfg.timeout_s:g} s: {source.diagnose()}")
+            elif t_last_frame is not None and not source.reconnects and now - t_last_frame >= cfg.timeout_s:
+                raise MocapBridgeError(source.diagnose_lost(now - t_last_frame))
             if cfg.status_s > 0 and on_status is not None and now - t_status >= cfg.status_s:
                 silent = now - t_last_frame if t_last_frame is not None and now - t_last_frame >= 1.0 else None
                 on_status(_status(source, publisher, now - t_status, silent))

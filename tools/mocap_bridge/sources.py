@@ -48,6 +48,9 @@ class Observation:
 
 
 class NatNetSource:
+    reconnects = True
+    """Frames that stop are asked for again (NAT_CONNECT every second): a restarted Motive is followed."""
+
     def __init__(self, cfg: MocapBridgeConfig) -> None:
         self.stamp = cfg.stamp
         try:
@@ -134,6 +137,11 @@ class MotionCaptureSource:
     ``rigidBodies``); it is called on the worker thread too (libmotioncapture's Vicon and OptiTrack connects block
     until the server answers)."""
 
+    reconnects = False
+    """libmotioncapture cannot follow a server that went away: its qualisys ``waitForNextFrame`` loops on the dead
+    connection for ever (src/qualisys.cpp), seen with the QTM emulator; the bridge ends with an error instead
+    (``run``), for a supervisor to start it again."""
+
     def __init__(self, connect, cfg: MocapBridgeConfig, *, clock_ns=time.time_ns) -> None:
         self._connect = connect
         self.mocap = None
@@ -158,6 +166,12 @@ class MotionCaptureSource:
         if self.mocap is None:
             return f"the {self.where} did not answer the connection: is it running, and are the host and port right?"
         return f"no frame from the {self.where}: is it streaming, and are the host and port right?"
+
+    def diagnose_lost(self, silent_s: float) -> str:
+        """Why the bridge gives up after frames had come (``reconnects`` is False)."""
+        return (f"no frame from the {self.where} for {silent_s:.1f} s after {self._frames} frames, and "
+                f"{self.describe()} cannot reconnect: start the bridge again once the server streams (a supervisor "
+                "that restarts it on exit code 1 does it)")
 
     def counters(self) -> dict:
         return {"frames": self._frames}
