@@ -13,6 +13,8 @@ from __future__ import annotations
 import asyncio
 import math
 import re
+import socket
+import struct
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -262,3 +264,71 @@ def test_bridge_ends_with_one_line_when_qtm_goes_away(tmp_path, zenoh_endpoint):
     assert "Traceback" not in err + out
     assert last.startswith("pvtol mocap-bridge: no frame from the qualisys server 127.0.0.1 for ")
     assert "cannot reconnect: start the bridge again" in last
+
+
+def _recv_packet(sock) -> tuple[int, bytes]:
+    head = b""
+    while len(head) < 8:
+        chunk = sock.recv(8 - len(head))
+        if not chunk:
+            raise ConnectionError("closed")
+        head += chunk
+    size, kind = struct.unpack("<II", head)
+    body = b""
+    while len(body) < size - 8:
+        body += sock.recv(size - 8 - len(body))
+    return kind, body
+
+
+def _command(sock, text: str) -> None:
+    data = text.encode() + b"\0"
+    sock.sendall(struct.pack("<II", 8 + len(data), 1) + data)
+
+
+def test_raw_protocol_udp_divisor_current_frame_errors_and_a_hostile_client():
+    """The packets as the protocol documentation lays them out, read with plain sockets."""
+    with QtmServer(["quad"], port=0) as server, socket.create_connection(("127.0.0.1", server.port), 5) as tcp, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as udp:
+        tcp.settimeout(5)
+        udp.bind(("127.0.0.1", 0))
+        udp.settimeout(2)
+        assert _recv_packet(tcp) == (1, b"QTM RT Interface connected\0")
+        _command(tcp, "Version 1.25")
+        assert _recv_packet(tcp) == (1, b"Version set to 1.25\0")
+        _command(tcp, "Version")
+        assert _recv_packet(tcp) == (1, b"Version is 1.25\0")
+        _command(tcp, "GetCurrentFrame 6D")
+        assert _recv_packet(tcp) == (4, b"")  # no frame yet: "no more data"
+        _command(tcp, "New")
+        kind, text = _recv_packet(tcp)
+        assert kind == 0 and b"not supported" in text
+        _command(tcp, f"StreamFrames FrequencyDivisor:2 UDP:{udp.getsockname()[1]} 6D")
+        assert server.wait_for_client(5)
+        pose = ((1.0, -2.0, 0.5), np.eye(3))
+        for k in range(4):
+            server.send_frame(k, 1000 * k, [pose if k != 2 else None])
+        got = []
+        for _ in range(2):
+            data, _ = udp.recvfrom(65536)
+            size, kind = struct.unpack_from("<II", data)
+            stamp, number, n_comp = struct.unpack_from("<qII", data, 8)
+            c_size, c_type = struct.unpack_from("<II", data, 24)
+            bodies, drop, sync = struct.unpack_from("<IHH", data, 32)
+            floats = struct.unpack_from("<12f", data, 40)
+            assert (size, kind, n_comp, c_size, c_type, bodies) == (len(data), 3, 1, 8 + 8 + 48, 5, 1)
+            got.append((number, stamp, floats))
+        assert [g[:2] for g in got] == [(0, 0), (2, 2000)]  # every 2nd frame
+        assert got[0][2] == (1000.0, -2000.0, 500.0, 1, 0, 0, 0, 1, 0, 0, 0, 1)
+        assert all(math.isnan(v) for v in got[1][2])  # untracked
+        _command(tcp, "GetCurrentFrame 6DEuler")
+        kind, body = _recv_packet(tcp)
+        assert kind == 3 and struct.unpack_from("<qI", body) == (3000, 3)
+        assert struct.unpack_from("<6f", body, 16 + 16) == (1000.0, -2000.0, 500.0, 0.0, 0.0, 0.0)
+        # a hostile client (a size that cannot be) is dropped; the server goes on serving others
+        with socket.create_connection(("127.0.0.1", server.port), 5) as bad:
+            bad.settimeout(5)
+            _recv_packet(bad)
+            bad.sendall(struct.pack("<II", 3, 1))
+            assert bad.recv(100) == b""
+        _command(tcp, "QTMVersion")
+        assert _recv_packet(tcp)[1].startswith(b"QTM Version is ")
