@@ -39,8 +39,9 @@ that bookkeeping).
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
+
+from interfaces.config_schema import check, setting
 
 
 class FlightState(enum.Enum):
@@ -142,43 +143,36 @@ class FlightInputs:
 
 @dataclass(frozen=True, slots=True)
 class FsmConfig:
-    """Sequence timings [s]. ``None`` disables a timeout.
+    """Sequence timings [s] (``[sequence]``); an absent optional timeout is disabled."""
 
-    ``min_idle_stream_s``: idle streaming before arming (PX4 refuses OFFBOARD without >= 1 s of setpoints).
-    ``wait_inputs_timeout_s``: give up waiting for inputs (ABORTED). ``arm_timeout_s``, ``offboard_timeout_s``:
-    command not confirmed (ABORTED / DISARM). ``takeoff_timeout_s``: not at the mission start (LAND).
-    ``land_timeout_s``: not landed (FAILSAFE_LAND). ``spool_down_s``: thrust ramp to 0 after touchdown;
-    ``landed_wait_s``: after the ramp, how long to wait for the autopilot's landed report before disarming anyway.
-    ``disarm_timeout_s``: disarm not confirmed (DONE, with a warning reason: the vehicle's own auto-disarm then
-    takes over). ``failsafe_land_timeout_s``: the autopilot's LAND not finished (DONE: it keeps control).
-    ``stop_timeout_s``: STOPPING's command not answered (DONE).
-    """
-
-    min_idle_stream_s: float = 1.0
-    wait_inputs_timeout_s: float | None = 30.0
-    arm_timeout_s: float | None = 5.0
-    offboard_timeout_s: float | None = 5.0
-    takeoff_timeout_s: float | None = 60.0
-    land_timeout_s: float | None = 60.0
-    spool_down_s: float = 1.0
-    landed_wait_s: float = 3.0
-    disarm_timeout_s: float | None = 10.0
-    failsafe_land_timeout_s: float | None = 60.0
-    stop_timeout_s: float = 3.0
+    min_idle_stream_s: float = setting(1.0, ge=1.0)
+    """Idle streaming before arming (PX4 refuses OFFBOARD without >= 1 s of setpoints)."""
+    wait_inputs_timeout_s: float | None = setting(30.0, gt=0)
+    """Give up waiting for inputs (ABORTED)."""
+    arm_timeout_s: float | None = setting(5.0, gt=0)
+    """Arm command not confirmed (ABORTED)."""
+    offboard_timeout_s: float | None = setting(5.0, gt=0)
+    """Offboard mode not confirmed (DISARM)."""
+    takeoff_timeout_s: float | None = setting(60.0, gt=0)
+    """Not at the mission start (LAND)."""
+    land_timeout_s: float | None = setting(60.0, gt=0)
+    """Not landed (FAILSAFE_LAND)."""
+    spool_down_s: float = setting(1.0, gt=0)
+    """Thrust ramp to 0 after touchdown."""
+    landed_wait_s: float = setting(3.0, gt=0)
+    """After the ramp, how long to wait for the autopilot's landed report before disarming anyway."""
+    disarm_timeout_s: float | None = setting(10.0, gt=0)
+    """Disarm not confirmed (DONE, with a warning reason: the vehicle's own auto-disarm then takes over)."""
+    failsafe_land_timeout_s: float | None = setting(60.0, gt=0)
+    """The autopilot's LAND not finished (DONE: it keeps control)."""
+    stop_timeout_s: float = setting(3.0, gt=0)
+    """STOPPING's command not answered (DONE)."""
 
     def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:
-            v = getattr(self, name)
-            if v is None and name in _OPTIONAL_TIMEOUTS:
-                continue
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if self.min_idle_stream_s < 1.0:
-            raise ValueError(f"min_idle_stream_s must be >= 1.0 (PX4 needs >= 1 s), got {self.min_idle_stream_s}")
-
-
-_OPTIONAL_TIMEOUTS = frozenset({"wait_inputs_timeout_s", "arm_timeout_s", "offboard_timeout_s", "takeoff_timeout_s",
-                                "land_timeout_s", "disarm_timeout_s", "failsafe_land_timeout_s"})
+        v = self.min_idle_stream_s
+        if not isinstance(v, bool) and isinstance(v, int | float) and 0 < v < 1.0:  # say why, not just the range
+            raise ValueError(f"min_idle_stream_s must be >= 1.0 (PX4 needs >= 1 s), got {v}")
+        check(self)
 _DEFAULT_FSM = FsmConfig()
 
 

@@ -3,6 +3,9 @@
 - ``AttitudeEstimator``: the autopilot's attitude estimate is the true attitude plus a constant pitch bias
   (``attitude_bias_rad``) and white noise on roll, pitch and yaw (``attitude_noise_rad``), the rate estimate the true
   rate plus white noise (``gyro_noise_rad_s``); LOCAL_POSITION_NED gets white position noise (``position_noise_m``).
+  A slowly wandering pitch error, first-order Gauss-Markov (std ``attitude_walk_rad``, correlation time
+  ``attitude_walk_tau_s``), is what a real EKF's tilt estimate does: PX4 SIH's EKF2 pitch wandered 0.75-0.93 deg
+  (std) from the true one with 2.9-7.8 s correlation time in our SITL flights (tests/vehicle/data/sih-estimate.json).
   The autopilot *controls on this estimate* (a biased estimate makes the vehicle fly with a true tilt of ``-bias``
   while reporting the setpoint, as a real one does), and telemetry reports it. Seeded, so lockstep runs repeat.
 - ``DelayLine``: telemetry latency. The content of attitude/position telemetry is the estimate from
@@ -18,49 +21,46 @@ from __future__ import annotations
 import math
 import random
 from collections import deque
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+
+from interfaces.config_schema import check, setting
 
 __all__ = ["SensorParams", "AttitudeEstimator", "DelayLine", "BatteryParams", "Battery"]
 
 
-def _check_nonneg(obj, names) -> None:
-    for name in names:
-        v = getattr(obj, name)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-
-
 @dataclass(frozen=True, slots=True)
 class SensorParams:
-    attitude_noise_rad: float = 0.0
+    attitude_noise_rad: float = setting(0.0, ge=0)
     """Std of white noise on the roll/pitch/yaw estimate [rad]."""
-    attitude_bias_rad: float = 0.0
+    attitude_bias_rad: float = setting(0.0, ge=-0.5, le=0.5)
     """Constant pitch estimate bias [rad] (any sign)."""
-    gyro_noise_rad_s: float = 0.0
+    gyro_noise_rad_s: float = setting(0.0, ge=0)
     """Std of white noise on the body rate estimate [rad/s]."""
-    position_noise_m: float = 0.0
+    position_noise_m: float = setting(0.0, ge=0)
     """Std of white noise on LOCAL_POSITION_NED position [m]."""
-    telemetry_latency_s: float = 0.0
+    telemetry_latency_s: float = setting(0.0, ge=0, le=1)
     """Age of the attitude/position telemetry content [s]."""
-    seed: int = 0
+    attitude_walk_rad: float = setting(0.0, ge=0, le=0.2)
+    """Std of the wandering pitch estimate error (first-order Gauss-Markov) [rad]; 0 = none."""
+    attitude_walk_tau_s: float = setting(5.0, ge=0.01, le=1000)
+    """Correlation time of that error [s]."""
+    seed: int = setting(0)
+    """Seeds the sensor noise."""
 
     def __post_init__(self) -> None:
-        _check_nonneg(self, ("attitude_noise_rad", "gyro_noise_rad_s", "position_noise_m", "telemetry_latency_s"))
-        b = self.attitude_bias_rad
-        if isinstance(b, bool) or not isinstance(b, (int, float)) or not math.isfinite(b) or abs(b) > 0.5:
-            raise ValueError(f"attitude_bias_rad must be finite and within +-0.5 rad, got {b!r}")
-        if self.telemetry_latency_s > 1.0:
-            raise ValueError(f"telemetry_latency_s must be <= 1 s, got {self.telemetry_latency_s!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+        check(self)
 
 
 class AttitudeEstimator:
-    """Per-step estimate ``(roll, pitch, yaw_offset, pitch_rate)`` and the position noise draw."""
+    """Per-step estimate ``(roll, pitch, yaw_offset, pitch_rate)`` and the position noise draw.
 
-    __slots__ = ("_rng", "_gauss", "_bias", "_att", "_gyro", "_pos", "noisy")
+    ``dt``: the step between ``estimate`` calls [s] (the physics step), for the wandering error's discretisation
+    ``w <- a w + s n``, ``a = exp(-dt / tau)``, ``s = std sqrt(1 - a^2)`` (exact for any step; stationary from the
+    first step, which draws ``w`` from the stationary distribution)."""
 
-    def __init__(self, params: SensorParams | None = None) -> None:
+    __slots__ = ("_rng", "_gauss", "_bias", "_att", "_gyro", "_pos", "noisy", "_walk", "_walk_a", "_walk_s", "_w")
+
+    def __init__(self, params: SensorParams | None = None, dt: float = 0.001) -> None:
         p = params if params is not None else SensorParams()
         self._rng = random.Random(p.seed)
         self._gauss = self._rng.gauss
@@ -68,17 +68,30 @@ class AttitudeEstimator:
         self._att = p.attitude_noise_rad
         self._gyro = p.gyro_noise_rad_s
         self._pos = p.position_noise_m
-        self.noisy = self._att > 0.0 or self._gyro > 0.0
+        self._walk_a = math.exp(-dt / p.attitude_walk_tau_s)
+        self._walk_s = p.attitude_walk_rad * math.sqrt(1.0 - self._walk_a * self._walk_a)
+        # its own stream, so switching the walk on leaves the white-noise draws as they were
+        self._walk = None if p.attitude_walk_rad <= 0.0 else random.Random(p.seed + 0x57A1C)
+        self._w = 0.0 if self._walk is None else self._walk.gauss(0.0, p.attitude_walk_rad)
+        self.noisy = self._att > 0.0 or self._gyro > 0.0 or self._walk is not None
+
+    @property
+    def pitch_error(self) -> float:
+        """The pitch estimate's current error without the white noise [rad]: the bias plus the wandering part."""
+        return self._bias + self._w
 
     def estimate(self, theta: float, thetadot: float) -> tuple[float, float, float, float]:
         if not self.noisy:
             return 0.0, theta + self._bias, 0.0, thetadot
+        if self._walk is not None:
+            self._w = self._walk_a * self._w + self._walk_s * self._walk.gauss(0.0, 1.0)
         g = self._gauss
         a = self._att
+        bias = self._bias + self._w  # + 0.0 without the walk: the same float
         if a > 0.0:
-            roll, pitch, yaw = g(0.0, a), theta + self._bias + g(0.0, a), g(0.0, a)
+            roll, pitch, yaw = g(0.0, a), theta + bias + g(0.0, a), g(0.0, a)
         else:
-            roll, pitch, yaw = 0.0, theta + self._bias, 0.0
+            roll, pitch, yaw = 0.0, theta + bias, 0.0
         rate = thetadot + g(0.0, self._gyro) if self._gyro > 0.0 else thetadot
         return roll, pitch, yaw, rate
 
@@ -108,35 +121,33 @@ class DelayLine:
 
 @dataclass(frozen=True, slots=True)
 class BatteryParams:
-    cells: int = 4
-    capacity_mah: float = 5000.0
-    cell_full_v: float = 4.2
-    cell_empty_v: float = 3.5
-    internal_resistance_ohm: float = 0.02
-    idle_current_a: float = 0.5
+    cells: int = setting(4, ge=1, le=14)
+    """Cells in series."""
+    capacity_mah: float = setting(5000.0, gt=0)
+    """Pack capacity."""
+    cell_full_v: float = setting(4.2, ge=0)
+    """Open-circuit voltage of a full cell."""
+    cell_empty_v: float = setting(3.5, ge=0)
+    """Open-circuit voltage of an empty cell (below ``cell_full_v``)."""
+    internal_resistance_ohm: float = setting(0.02, ge=0)
+    """Internal resistance of the pack (the voltage sags by it times the current)."""
+    idle_current_a: float = setting(0.5, ge=0)
     """Current drawn disarmed and at zero thrust [A]."""
-    hover_current_a: float = 10.0
+    hover_current_a: float = setting(10.0, ge=0)
     """Extra current at hover thrust [A]."""
-    critical_pct: float = 10.0
+    critical_pct: float = setting(10.0, ge=0, le=100)
     """Below this remaining charge [%] arming is refused and SYS_STATUS reports critical."""
-    initial_pct: float = 100.0
-    thrust_follows_voltage: bool = False
+    initial_pct: float = setting(100.0, ge=0, le=100)
+    """Charge at start."""
+    thrust_follows_voltage: bool = setting(False)
     """Motor thrust at a given command scales with (V / V_ref)^2 (a brushless motor's speed goes with the voltage,
     its thrust with the speed squared), V_ref = the full pack at hover current, so a full pack hovers as before and
     an empty one gives (cell_empty_v / cell_full_v)^2 of it. Off by default: every flight metric stays as it was."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.cells, bool) or not isinstance(self.cells, int) or not 1 <= self.cells <= 14:
-            raise ValueError(f"cells must be an integer in [1, 14], got {self.cells!r}")
-        if not isinstance(self.thrust_follows_voltage, bool):
-            raise ValueError(f"thrust_follows_voltage must be true or false, got {self.thrust_follows_voltage!r}")
-        _check_nonneg(self, [f.name for f in fields(self) if f.name not in ("cells", "thrust_follows_voltage")])
-        if self.capacity_mah <= 0:
-            raise ValueError(f"capacity_mah must be > 0, got {self.capacity_mah!r}")
+        check(self)
         if self.cell_empty_v >= self.cell_full_v:
             raise ValueError("cell_empty_v must be < cell_full_v")
-        if not 0 <= self.initial_pct <= 100 or not 0 <= self.critical_pct <= 100:
-            raise ValueError("initial_pct and critical_pct must be in [0, 100]")
 
 
 class Battery:
