@@ -386,7 +386,6 @@ class QtmServer:
         self.close()
 
 
-
 class QtmMocapEmulator:
     """The simulated vehicle's pose served as QTM serves it (``[mocap] transport = "qtm"``); ``MocapEmulator``'s
     interface. ``MocapSampler`` (rate, latency, noise, dropouts, occlusions, jumps) then one frame per published

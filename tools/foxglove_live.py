@@ -197,4 +197,3 @@ class LiveView:
 
     def __exit__(self, *exc) -> None:
         self.close()
-

@@ -21,6 +21,9 @@ class FoxgloveClient:
         self._subs: dict[int, str] = {}
         self.got: dict[str, list[bytes]] = {}
         self.closed = False
+        self.follow: set[str] = set()
+        """Topics to subscribe to as soon as they are advertised (``pvtol fly`` advertises each topic with its first
+        message)."""
 
     def _recv(self, timeout_s: float):
         self.ws.settimeout(max(timeout_s, 0.01))
@@ -39,7 +42,11 @@ class FoxgloveClient:
         elif isinstance(msg, str):
             m = json.loads(msg)
             if m.get("op") == "advertise":
+                new = [c["topic"] for c in m["channels"] if c["topic"] not in self.channels]
                 self.channels.update({c["topic"]: c for c in m["channels"]})
+                wanted = [t for t in new if t in self.follow and t not in self.got]
+                if wanted:
+                    self.subscribe(wanted)
         elif msg and msg[0] == 1:
             sub, _log_time = struct.unpack_from("<IQ", msg, 1)
             self.got[self._subs[sub]].append(msg[13:])

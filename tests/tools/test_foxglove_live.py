@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import struct
-import time
 
 import pytest
 
@@ -48,19 +47,28 @@ def test_live_view_serves_the_flight_log_topics_and_a_scene(tmp_path):
         assert json.loads(tick_ch["schema"])["title"] == "pvtol.Tick"
         assert channels["/mocap/pvtol/pose"]["schemaName"] == "pvtol.MocapPose"
         fox.subscribe(["/pvtol/tick", "/mocap/pvtol/pose", SCENE_TOPIC])
-        time.sleep(0.2)
-        for i in range(1, 4):
+        # the subscription reaches the server a moment later: write until the first mirrored tick, then 3 more
+        i = 0
+        while not fox.got["/pvtol/tick"] and i < 500:
+            i += 1
             _write_round(log, i)
-        fox.receive(lambda got: len(got["/pvtol/tick"]) >= 3 and len(got["/mocap/pvtol/pose"]) >= 3
-                    and got[SCENE_TOPIC], 5)
+            fox.receive(lambda got: got["/pvtol/tick"], 0.05)
+        first = fox.json("/pvtol/tick")[0]["index"]
+        for k in range(i + 1, i + 4):
+            _write_round(log, k)
+        last = i + 3
+        fox.receive(lambda got: len(got["/pvtol/tick"]) >= last + 1 - first and got[SCENE_TOPIC]
+                    and got["/mocap/pvtol/pose"] and json.loads(got["/mocap/pvtol/pose"][-1])["seq"] == last, 5)
         fox.close()
         log.close()
     ticks = fox.json("/pvtol/tick")
-    assert [t["index"] for t in ticks] == [1, 2, 3]
+    # nothing lost once subscribed: every round from the first mirrored one
+    assert [t["index"] for t in ticks] == list(range(first, last + 1))
     poses = fox.json("/mocap/pvtol/pose")
-    assert [p["seq"] for p in poses] == [1, 2, 3] and poses[-1]["position_ned"] == pytest.approx([0.3, 0.0, -1.0])
+    assert [p["seq"] for p in poses][-3:] == [last - 2, last - 1, last]
+    assert poses[-1]["position_ned"] == pytest.approx([0.1 * last, 0.0, -1.0])
     # the live payloads are the file's: the same JSON
-    in_file = [t for t in read_flight_log(tmp_path / "f.mcap").ticks if t["index"] >= 1]
+    in_file = [t for t in read_flight_log(tmp_path / "f.mcap").ticks if t["index"] >= first]
     assert ticks == in_file
     scene = fox.got[SCENE_TOPIC][-1]
     assert b"vehicle" in scene and b"setpoint" in scene

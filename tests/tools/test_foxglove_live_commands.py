@@ -1,8 +1,9 @@
-"""``pvtol replay --foxglove`` and ``pvtol vehicle --foxglove``: the CLI programs, read live by a Foxglove client.
+"""``pvtol fly|replay|vehicle --foxglove``: the CLI programs, read live by a Foxglove client.
 
 Each command runs as its own process with its defaults plus the option (port 0: the server picks one and the
-command prints it); a WebSocket client subscribes as Foxglove does (``foxglove_client``) and decodes what it gets,
-and a real Zenoh subscriber on loopback receives what was published, so the two are compared sample for sample.
+command prints it); a WebSocket client subscribes as Foxglove does (``foxglove_client``) and decodes what it gets.
+``fly``: compared with the flight log it wrote; ``replay`` and ``vehicle``: a real Zenoh subscriber on loopback
+receives what was published, so the two are compared sample for sample.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from mocap_fixtures import Collector  # noqa: E402
 from interfaces.frames import quat_from_euler  # noqa: E402
 from interfaces.pose_wire import body_from_key, decode_pose  # noqa: E402
 from interfaces.zenoh_session import open_session  # noqa: E402
+from offboard.flight_log import read_flight_log  # noqa: E402
 from tests.conftest import free_tcp_port, free_udp_port  # noqa: E402
 from tools.cli import main  # noqa: E402
 from tools.foxglove_live import SCENE_TOPIC  # noqa: E402
@@ -51,7 +53,7 @@ def _log(path: Path, n: int, rate_hz: float = 120.0) -> None:
 def _start(args: list[str]) -> tuple[subprocess.Popen, int]:
     """The CLI with ``--foxglove 0``; returns the process and the port it printed."""
     proc = subprocess.Popen([sys.executable, "-m", "tools.cli", *args, "--foxglove", "0"], cwd=REPO, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
                             env={**os.environ, "PYTHONPATH": str(REPO)})
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
@@ -81,6 +83,55 @@ def _same_pose(js: dict, s) -> bool:
     if not s.tracked:
         return js["position_ned"] is None and js["q_frd_ned"] is None
     return js["position_ned"] == list(s.position_ned) and js["q_frd_ned"] == list(s.q_frd_ned)
+
+
+def _in_order_within(got: list[dict], logged: list[dict]) -> bool:
+    """Every message of ``got`` is one of ``logged`` (the same JSON), in the log's order."""
+    it = iter(logged)
+    return all(any(g == m for m in it) for g in got)
+
+
+def test_fly_serves_its_flight_log_and_a_scene(tmp_path, udp_port, tcp_port):
+    """A whole lockstep flight against ``pvtol vehicle``; the client subscribes to each topic as it is advertised
+    (with its first message) and gets the file's messages, the same JSON, in the file's order."""
+    (tmp_path / "hover.csv").write_text("t,x,z\n0,-2,1\n3,-1.5,1\n")
+    log = tmp_path / "flight.mcap"
+    ep = f"tcp/127.0.0.1:{tcp_port}"
+    topics = ["/pvtol/config", "/pvtol/tick", "/pvtol/event", "/mocap/pvtol/pose", SCENE_TOPIC]
+    fly, port = _start(["fly", "--controller", "hsc", "--mavlink", f"udpin:127.0.0.1:{udp_port}", "--zenoh-listen",
+                        ep, "--mission", str(tmp_path / "hover.csv"), "--log", str(log), "--lockstep"])
+    vehicle = fox = None
+    try:
+        fox = FoxgloveClient(port)
+        fox.follow = set(topics)
+        # the vehicle only now: the client is connected before the first message
+        vehicle = subprocess.Popen([sys.executable, "-m", "tools.cli", "vehicle", "--mavlink",
+                                    f"udpout:127.0.0.1:{udp_port}", "--udp-local-port", "0", "--zenoh-connect", ep,
+                                    "--lockstep", "--log-level", "warning"], cwd=REPO, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+        fox.receive(lambda got: fly.poll() is not None, 120)
+        fox.receive(lambda got: fox.closed, 10)  # what the server sent before it stopped
+        out, err = fly.communicate(timeout=30)
+    finally:
+        for p in (fly, vehicle):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+        if fox is not None:
+            fox.close()
+    assert fly.returncode == 0, err
+    assert "outcome: completed" in out
+    flight = read_flight_log(log)
+    assert fox.channels["/pvtol/tick"]["schemaName"] == "pvtol.Tick"
+    assert fox.channels["/mocap/pvtol/pose"]["schemaName"] == "pvtol.MocapPose"
+    ticks, poses = fox.json("/pvtol/tick"), fox.json("/mocap/pvtol/pose")
+    assert len(ticks) >= 100 and len(poses) >= 50
+    assert _in_order_within(ticks, flight.ticks) and _in_order_within(poses, flight.poses)
+    assert _in_order_within(fox.json("/pvtol/event"), flight.events)
+    scenes = fox.got[SCENE_TOPIC]
+    assert scenes and b"vehicle" in scenes[-1] and b"setpoint" in scenes[-1]
+    # the set-point sphere of the last mission point: 1.5 m south of the origin (x_d = -1.5 m, a float64)
+    assert any(struct.pack("<d", -1.5) in m for m in scenes)
 
 
 def test_replay_serves_every_published_pose_and_still_waits_for_the_zenoh_subscriber(tmp_path):

@@ -264,6 +264,8 @@ def test_bridge_ends_with_one_line_when_qtm_goes_away(tmp_path, zenoh_endpoint):
     assert "Traceback" not in err + out
     assert last.startswith("pvtol mocap-bridge: no frame from the qualisys server 127.0.0.1 for ")
     assert "cannot reconnect: start the bridge again" in last
+    # while it waits for the time-out, the status line does not promise a reconnect
+    assert "ending at the time-out" in out and "reconnecting" not in out
 
 
 def _recv_packet(sock) -> tuple[int, bytes]:

@@ -101,7 +101,8 @@ def _decode_errors(source) -> int:
 def _status(source, publisher: PosePublisher, interval_s: float, silent_s: float | None) -> str:
     windows = {name: b.stats.window(interval_s) for name, b in publisher.bodies.items()}
     totals = {name: b.stats for name, b in publisher.bodies.items()}
-    return status_line(f"mocap-bridge {source.describe()}", windows, totals, _decode_errors(source), silent_s)
+    return status_line(f"mocap-bridge {source.describe()}", windows, totals, _decode_errors(source), silent_s,
+                       source.reconnects)
 
 
 def _result(cfg, source, publisher: PosePublisher, frames: int, wall_s: float) -> dict:

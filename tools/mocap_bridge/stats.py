@@ -74,7 +74,7 @@ def _ms(v: float | None) -> str:
 
 
 def status_line(what: str, windows: dict[str, dict], totals: dict[str, BodyStats], decode_errors: int,
-                silent_s: float | None) -> str:
+                silent_s: float | None, reconnects: bool = True) -> str:
     """``natnet (Motive 3.1.0.0, NatNet 4.1, unicast): quad 120.0 Hz 100% tracked, latency 4.1/4.9 ms p50/p99
     (mocap 3.9 ms); lost 0 late 0 restarts 0 decode errors 0``."""
     parts = []
@@ -86,5 +86,6 @@ def status_line(what: str, windows: dict[str, dict], totals: dict[str, BodyStats
                      f"{_ms(w['latency_ms_p99'])} ms p50/p99 (mocap {_ms(w['mocap_latency_ms_p50'])} ms); "
                      f"lost {t.lost} late {t.late} restarts {t.restarts}")
     body = " | ".join(parts) if parts else "no bodies yet"
-    gap = f" | no frames for {silent_s:.1f} s, reconnecting" if silent_s is not None else ""
+    then = "reconnecting" if reconnects else "ending at the time-out (this source cannot reconnect)"
+    gap = f" | no frames for {silent_s:.1f} s, {then}" if silent_s is not None else ""
     return f"{what}: {body} | decode errors {decode_errors}{gap}"
