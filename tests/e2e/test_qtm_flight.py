@@ -22,6 +22,7 @@ from offboard.missions import SetpointMission
 from tests.conftest import free_tcp_port
 
 pytest.importorskip("motioncapture")
+pytestmark = pytest.mark.realtime  # a wall-clock flight: run alone (scripts/test.sh step 2), as the others
 
 REPO = Path(__file__).resolve().parents[2]
 HOVER = SetpointMission([(0.0, -2.0, 1.0), (3.0, -1.5, 1.0)], 6.0, (-2.0, 1.0))

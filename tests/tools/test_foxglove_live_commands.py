@@ -108,7 +108,7 @@ def test_fly_serves_its_flight_log_and_a_scene(tmp_path, udp_port, tcp_port):
         vehicle = subprocess.Popen([sys.executable, "-m", "tools.cli", "vehicle", "--mavlink",
                                     f"udpout:127.0.0.1:{udp_port}", "--udp-local-port", "0", "--zenoh-connect", ep,
                                     "--lockstep", "--log-level", "warning"], cwd=REPO, stdout=subprocess.DEVNULL,
-                                   stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
+                                   stderr=subprocess.DEVNULL, text=True, env={**os.environ, "PYTHONPATH": str(REPO)})
         fox.receive(lambda got: fly.poll() is not None, 120)
         fox.receive(lambda got: fox.closed, 10)  # what the server sent before it stopped
         out, err = fly.communicate(timeout=30)
@@ -125,13 +125,14 @@ def test_fly_serves_its_flight_log_and_a_scene(tmp_path, udp_port, tcp_port):
     assert fox.channels["/pvtol/tick"]["schemaName"] == "pvtol.Tick"
     assert fox.channels["/mocap/pvtol/pose"]["schemaName"] == "pvtol.MocapPose"
     ticks, poses = fox.json("/pvtol/tick"), fox.json("/mocap/pvtol/pose")
-    assert len(ticks) >= 100 and len(poses) >= 50
+    assert len(ticks) >= 100 and len(poses) >= 50, (len(ticks), len(poses), len(flight.ticks), len(flight.poses))
     assert _in_order_within(ticks, flight.ticks) and _in_order_within(poses, flight.poses)
     assert _in_order_within(fox.json("/pvtol/event"), flight.events)
     scenes = fox.got[SCENE_TOPIC]
     assert scenes and b"vehicle" in scenes[-1] and b"setpoint" in scenes[-1]
-    # the set-point sphere of the last mission point: 1.5 m south of the origin (x_d = -1.5 m, a float64)
-    assert any(struct.pack("<d", -1.5) in m for m in scenes)
+    # the set-point sphere stands at a tick's reference: north = x_d (flight line along north), a float64
+    x_refs = {t["reference"]["x_d"] for t in flight.ticks if t.get("reference")}
+    assert any(struct.pack("<d", x) in scenes[-1] for x in x_refs)
 
 
 def test_replay_serves_every_published_pose_and_still_waits_for_the_zenoh_subscriber(tmp_path):
