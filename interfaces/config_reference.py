@@ -73,7 +73,12 @@ def _type_name(tp) -> str:
 
 
 def _cell(text: str) -> str:
-    return " ".join(text.split()).replace("|", "\\|")
+    """A docstring as one Markdown table cell: reST ``code`` becomes `code`, and outside code ``<`` / ``>`` are
+    escaped (a bare ``mocap/<body>/pose`` would otherwise be an HTML tag and vanish from the page)."""
+    parts = " ".join(text.split()).replace("``", "`").split("`")
+    for i in range(0, len(parts), 2):  # even parts lie outside code spans
+        parts[i] = parts[i].replace("<", "&lt;").replace(">", "&gt;")
+    return "`".join(parts).replace("|", "\\|")
 
 
 def _default(v) -> str:
