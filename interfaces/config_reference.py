@@ -12,6 +12,7 @@ import ast
 import dataclasses
 import functools
 import inspect
+import re
 import textwrap
 import typing
 
@@ -73,11 +74,11 @@ def _type_name(tp) -> str:
 
 
 def _cell(text: str) -> str:
-    """A docstring as one Markdown table cell: reST ``code`` becomes `code`, and outside code ``<`` / ``>`` are
-    escaped (a bare ``mocap/<body>/pose`` would otherwise be an HTML tag and vanish from the page)."""
+    """A docstring as one Markdown table cell: reST ``code`` becomes `code`, and outside code a ``<`` that would open
+    an HTML tag is escaped (a bare ``mocap/<body>/pose`` would otherwise vanish from the page; ``<= 200`` stays)."""
     parts = " ".join(text.split()).replace("``", "`").split("`")
     for i in range(0, len(parts), 2):  # even parts lie outside code spans
-        parts[i] = parts[i].replace("<", "&lt;").replace(">", "&gt;")
+        parts[i] = re.sub(r"<(?=[A-Za-z/!])", "&lt;", parts[i])
     return "`".join(parts).replace("|", "\\|")
 
 
