@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import socket
 import time
+from pathlib import Path
 
 import pytest
 
@@ -115,6 +116,45 @@ def expected_rejects(inputs) -> tuple[int, int]:
     return wrong, refused
 
 
+def _handled(before: dict, now: dict) -> int:
+    """Datagrams the vehicle's UDP link has read since ``before``: each leaves a message or a bad-frame count."""
+    a, b = before["mavlink"]["links"]["udp"], now["mavlink"]["links"]["udp"]
+    return (b["rx"] - a["rx"]) + (b["bad"] - a["bad"])
+
+
+def _udp_queue(port: int) -> tuple[int, int] | None:
+    """(bytes waiting, datagrams the kernel dropped) of the loopback UDP socket bound to ``port``, from Linux's
+    /proc/net/udp; None elsewhere."""
+    try:
+        lines = Path("/proc/net/udp").read_text().splitlines()[1:]
+    except OSError:
+        return None
+    for line in lines:
+        f = line.split()
+        if int(f[1].split(":")[1], 16) == port:
+            return int(f[4].split(":")[1], 16), int(f[-1])
+    return None
+
+
+def _caught_up(port: int, timeout_s: float = 10.0):
+    """``send_udp``'s settle: wait until the vehicle has read every datagram sent so far, so a loaded machine's slow
+    vehicle thread cannot let the kernel's socket buffer overflow (a datagram dropped there never reaches the vehicle
+    to be counted). The link's counters cannot say it (garbage bytes may count more than once), the kernel can."""
+
+    def settle(_bytes: int) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            q = _udp_queue(port)
+            if q is None:
+                time.sleep(0.002)  # not Linux: pace instead
+                return
+            if q[0] == 0:
+                return
+            time.sleep(0.001)
+
+    return settle
+
+
 def test_vehicle_survives_hostile_udp_and_counts_what_it_refuses(ground):
     inputs = list(vehicle_corpus(SEED, N, avoid=frozenset(KNOWN_VEHICLE_CRASHES)))
     wrong, refused = expected_rejects(inputs)
@@ -124,18 +164,21 @@ def test_vehicle_survives_hostile_udp_and_counts_what_it_refuses(ground):
         assert ground.wait_for(lambda m: m.get_type() == "HEARTBEAT"), "the vehicle never spoke"
         assert answers_a_command(ground, addr)
         before = v.stats()
-        sent, _ = send_udp(ground.sock, addr, inputs, burst=32, pause_s=0.002)
+        queue_before = _udp_queue(addr[1])
+        sent, _ = send_udp(ground.sock, addr, inputs, burst=32, settle=_caught_up(addr[1]))
         assert sent == N
         time.sleep(0.3)
         assert v.running, "the vehicle loop died"
         assert answers_a_command(ground, addr), "the vehicle no longer answers commands after the fuzz"
         t_sim, state = v.truth()
         after = v.stats()
+        queue_after = _udp_queue(addr[1])
+    if queue_before is not None and queue_after is not None:
+        assert queue_after[1] == queue_before[1], "datagrams dropped by the kernel: the test's pacing failed"
     assert all(math.isfinite(x) for x in state), state
     assert t_sim > before["sim_time_s"]
-    link_before, link_after = before["mavlink"]["links"]["udp"], after["mavlink"]["links"]["udp"]
-    handled = (link_after["rx"] - link_before["rx"]) + (link_after["bad"] - link_before["bad"])
-    assert handled >= N, (link_before, link_after)  # every datagram was read and left a counted trace
+    handled = _handled(before, after)
+    assert handled >= N, (before["mavlink"], after["mavlink"])  # every datagram was read and left a counted trace
     assert after["vehicle_counters"]["wrong_target"] - before["vehicle_counters"]["wrong_target"] == wrong
     rejects = sum(after["setpoint_rejects"].values()) - sum(before["setpoint_rejects"].values())
     assert rejects == refused, after["setpoint_rejects"]
