@@ -20,30 +20,23 @@ from offboard.assist import HoverSettle
 from offboard.command_pipeline import CommandPipeline
 from offboard.command_runner import CommandRunner, Job
 from offboard.config import OffboardConfig
+from offboard.crash_check import MAV_LANDED_STATE_ON_GROUND, CrashCheck
 from offboard.estimator import PlanarEstimate, PlanarEstimator
-from offboard.failsafe import (
-    Failsafe,
-    FailsafeKind,
-    FailsafeMonitor,
-    FailsafeSnapshot,
-    fallback_descent_setpoint,
-    land_failsafe_names,
-)
-from offboard.flight_result import FlightResult, LoopStats, MissionTrace
+from offboard.failsafe import FailsafeMonitor, FailsafeSnapshot, fallback_descent_setpoint, land_failsafe_names
+from offboard.flight_result import FlightResult, MissionTrace, landing_outcome
 from offboard.flight_state import FlightInputs, FlightState, FlightStateMachine, flight_outcome
 from offboard.landing import GroundReference, TouchdownDetector, disarm_step, spool_down_setpoint
 from offboard.loop_counters import loop_counters
+from offboard.loop_inputs import LoopInputs
+from offboard.loop_output import LoopOutput
+from offboard.loop_stats import LoopStats
 from offboard.missions import Mission, land_profile, takeoff_profile
+from offboard.protocols import PoseInput, Ticker, VehicleLink
 from offboard.request_edges import RequestEdges
 from offboard.setpoint import AttitudeSetpoint
 from offboard.stream_requests import StreamRequests, required_streams
-from offboard.tick_record import tick_record
-from offboard.ticker import REBOOT_BACKSTEP_MS
 from offboard.vehicle_prep import prepare_vehicle
 
-MAV_LANDED_STATE_ON_GROUND = 1
-AIRBORNE_M = 0.3
-GROUND_M = 0.05
 S = FlightState
 _REQUEST_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE})
 """States in which missing streams are (re-)requested: before arming, where a command job delays nothing."""
@@ -53,12 +46,13 @@ _AIRBORNE = frozenset({S.TAKEOFF, S.MISSION, S.LAND})
 
 
 class OffboardLoop:
-    """One flight. ``link``: ``offboard.mavlink_link.MavlinkLink``; ``mocap``: ``offboard.mocap_input.MocapInput``;
-    ``ticker``: ``RealtimeTicker``, ``offboard.trigger.PoseTicker`` or ``LockstepTicker``; ``log``:
+    """One flight. ``link``, ``mocap``, ``ticker``: see ``offboard.protocols`` (``MavlinkLink``, ``MocapInput``;
+    ``RealtimeTicker``, ``offboard.trigger.PoseTicker`` or ``LockstepTicker``); ``log``:
     ``FlightLogWriter`` or ``None``; ``wire_clock_ns``: the clock of pose capture stamps (``time.time_ns`` for real
     mocap; in lockstep the loop uses the vehicle's sim time instead)."""
 
-    def __init__(self, cfg: OffboardConfig, *, link, mocap, ticker, mission: Mission, log=None,
+    def __init__(self, cfg: OffboardConfig, *, link: VehicleLink, mocap: PoseInput, ticker: Ticker, mission: Mission,
+                 log=None,
                  wire_clock_ns: Callable[[], int] = time.time_ns, abort_requested: Callable[[], bool] = lambda: False,
                  stop_requested: Callable[[], bool] = lambda: False,
                  on_status: Callable[[dict], None] | None = None, max_duration_s: float | None = None) -> None:
@@ -72,7 +66,8 @@ class OffboardLoop:
         self.ground = GroundReference()
         self.settle = HoverSettle(cfg.assist)
         self.touchdown = TouchdownDetector(cfg.landing)
-        self.on_status = on_status
+        self.output = LoopOutput(log, lockstep=cfg.lockstep, body=cfg.body, on_status=on_status)
+        """Events, the flight log and the status line (``offboard.loop_output``)."""
         self.lockstep = cfg.lockstep
         self.law = get_law(cfg.controller)
         self.params = cfg.law_params()
@@ -86,8 +81,8 @@ class OffboardLoop:
         self.streams = StreamRequests(required_streams(cfg.rate_hz, cfg.mavlink.attitude_min_rate_hz),
                                       lockstep=self.lockstep)
         self._last_answer = None
-        if self.lockstep and hasattr(ticker, "resend"):
-            ticker.resend = self._resend_answer
+        if self.lockstep:
+            ticker.set_resend(self._resend_answer)
         self.vision = None
         if cfg.mavlink.forward_mocap:
             from offboard.vision_forward import VisionForwarder
@@ -95,16 +90,14 @@ class OffboardLoop:
             self.vision = VisionForwarder(link, rate_hz=cfg.mavlink.forward_mocap_rate_hz)
         self.stats = LoopStats()
         self.trace = MissionTrace()
-        self.events: list[dict] = []
+        self.events = self.output.events
         self.failsafes_seen: list[dict] = []
         self.max_duration_s = max_duration_s
-        # input bookkeeping, all on the loop clock
-        self._last_att_ms: int | None = None
-        self._t_att: float | None = None
-        self._last_pose_seq: int | None = None
-        self._t_mocap: float | None = None
-        self._pose = None
-        self._t_heartbeat: float | None = None
+        log_pose = self.output.pose if log is not None and cfg.log.log_poses else None
+        self.inputs = LoopInputs(self.estimator, mocap, lockstep=self.lockstep, wire_clock_ns=wire_clock_ns,
+                                 event=self.output.event, on_pose=self._on_pose, log_pose=log_pose)
+        """What the loop last heard, on the loop clock (``offboard.loop_inputs``)."""
+        self.crash = CrashCheck(self.ground)
         self._stream_since: float | None = None
         # sequence bookkeeping
         self._prep: Job | None = None
@@ -116,9 +109,7 @@ class OffboardLoop:
         self._fallback_stream = False
         self._pilot_override = False
         self._vehicle_lost = False
-        self._vehicle_reboots = 0
         self._aborted_reason: str | None = None
-        self._last_status = -1.0
         self._prev_failsafe_names: tuple[str, ...] = ()
         self._was_armed = False
         self._last_sp: AttitudeSetpoint | None = None
@@ -134,7 +125,7 @@ class OffboardLoop:
                 if tick is None:  # lockstep: the vehicle stopped syncing
                     if self.ticker.timeouts >= 3:
                         self._vehicle_lost = True
-                        self._event(t_start or 0.0, {"type": "vehicle_lost",
+                        self.output.event(t_start or 0.0, {"type": "vehicle_lost",
                                                      "reason": "no lockstep sync from the vehicle"})
                         break
                     continue
@@ -145,7 +136,7 @@ class OffboardLoop:
                 if self.fsm.state.terminal:
                     break
                 if self.max_duration_s is not None and tick.t - t_start > self.max_duration_s:
-                    self._event(tick.t, {"type": "timeout", "reason": f"run exceeded {self.max_duration_s} s"})
+                    self.output.event(tick.t, {"type": "timeout", "reason": f"run exceeded {self.max_duration_s} s"})
                     break
         finally:
             self.runner.close()
@@ -161,19 +152,13 @@ class OffboardLoop:
                             self._mission_done_flag, counters=self._counters(), landing=self._landing_outcome())
 
     def _landing_outcome(self) -> str | None:
-        if not self._was_armed:
-            return None
-        if self._last_armed:
-            return "not_disarmed"
-        for step in ("forced_disarm", "autopilot_land"):
-            if step in self._disarm_steps:
-                return step
-        return "disarmed" if "disarmed" in self._disarm_steps else "auto_disarm"
+        return landing_outcome(self._was_armed, self._last_armed, self._disarm_steps)
 
     _last_armed = False
 
     def _counters(self) -> dict:
-        return loop_counters(self.stats, self.mocap, self.ticker, self.log, self.vision, self._vehicle_reboots)
+        return loop_counters(self.stats, self.mocap, self.ticker, self.log, self.vision,
+                             self.inputs.vehicle_reboots)
 
     def _measure_stream(self, spec):
         return self.link.message_rate(spec.msg_id)
@@ -187,8 +172,8 @@ class OffboardLoop:
         wall0 = time.perf_counter()
         t = tick.t
         snap = self.link.snapshot()
-        now_capture_s = self._capture_now_s(t)
-        self._read_inputs(t, snap, now_capture_s)
+        now_capture_s = self.inputs.capture_now_s(t)
+        self.inputs.read(t, snap, now_capture_s)
         est = self.estimator.estimate(now_capture_s) if self.estimator.ready else None
         self._maybe_prepare(t, snap)
         if self.fsm.state in _REQUEST_STATES:
@@ -203,7 +188,7 @@ class OffboardLoop:
         state = self.fsm.state
         flying = state.runs_law
         failsafes = self.failsafe.check(self._failsafe_snapshot(t, snap, est, flying), t) if flying else []
-        if flying and (crash := self._crash_check(state, snap, est)) is not None:
+        if flying and (crash := self.crash.check(state, snap, est)) is not None:
             failsafes.append(crash)
         if failsafes:
             names = tuple(f.name for f in failsafes)
@@ -211,7 +196,7 @@ class OffboardLoop:
                 for f in failsafes:
                     ev = f.as_event(t)
                     self.failsafes_seen.append(ev)
-                    self._event(t, ev)
+                    self.output.event(t, ev)
             self._prev_failsafe_names = names
         else:
             self._prev_failsafe_names = ()
@@ -219,7 +204,7 @@ class OffboardLoop:
         inputs = self._flight_inputs(t, snap, est, failsafes)
         tr = self.fsm.step(inputs, t)
         if tr is not None:
-            self._event(t, tr.as_event())
+            self.output.event(t, tr.as_event())
             if tr.old is S.MISSION and tr.new is S.LAND and inputs.mission_done:
                 self._mission_done_flag = True
             self._on_enter(tr.new, t, snap, est, tr.old)
@@ -239,77 +224,47 @@ class OffboardLoop:
                 self.stats.send_errors += 1
                 self._stream_since = None
                 if self.stats.send_errors <= 3:
-                    self._event(t, {"type": "send_error", "error": str(exc)})
+                    self.output.event(t, {"type": "send_error", "error": str(exc)})
         else:
             self._stream_since = None
         compute_us = (time.perf_counter() - wall0) * 1e6
 
-        latency_ms = None
-        if self._pose is not None and sent_ns is not None:
-            stamp = int(round(t * 1e9)) if self.lockstep else sent_ns
-            latency_ms = (stamp - self._pose.t_capture_ns) * 1e-6
-        self.stats.ticks += 1
-        self.stats.compute_us.append(compute_us)
-        if latency_ms is not None and state.runs_law:
-            self.stats.latency_ms.append(latency_ms)
-            if self._new_pose_rx_ns is not None and not self.lockstep:
-                self.stats.reaction_ms.append((sent_ns - self._new_pose_rx_ns) * 1e-6)
-                self.stats.pose_latency_ms.append(latency_ms)
-        self._new_pose_rx_ns = None
-        if not self.lockstep and tick.index > 0:
-            self.stats.jitter_ms.append(tick.late_s * 1e3)
+        latency_ms = self._record_timing(tick, state, sent_ns, compute_us)
         if state is S.MISSION and est is not None and cmd is not None:
             self.trace.record(t_phase, est.state, ref, cmd, self._theta_sp)
-        self._log_tick(tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped, snap)
-        self._status(t, state, est, latency_ms)
+        self.output.tick(tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped, snap,
+                         self.inputs.pose, mission=state is S.MISSION, assist=self._assisted(state),
+                         pipeline=self.pipeline)
+        self.output.status(t, state, est, latency_ms, stats=self.stats, ticker=self.ticker, mocap=self.mocap)
 
     # ------------------------------------------------------------------------------------------------ inputs
-    def _capture_now_s(self, t: float) -> float:
-        """Now on the pose capture clock: sim time in lockstep, the wire (realtime) clock otherwise."""
-        return t if self.lockstep else self.wire_clock_ns() * 1e-9
+    def _record_timing(self, tick, state: FlightState, sent_ns: int | None, compute_us: float) -> float | None:
+        """This tick's timing statistics; the latency of its setpoint [ms] (capture of the pose used -> send)."""
+        stats = self.stats
+        pose = self.inputs.pose
+        latency_ms = None
+        if pose is not None and sent_ns is not None:
+            stamp = int(round(tick.t * 1e9)) if self.lockstep else sent_ns
+            latency_ms = (stamp - pose.t_capture_ns) * 1e-6
+        stats.ticks += 1
+        stats.compute_us.append(compute_us)
+        new_pose_rx_ns = self.inputs.take_new_pose_rx_ns()
+        if latency_ms is not None and state.runs_law:
+            stats.latency_ms.append(latency_ms)
+            if new_pose_rx_ns is not None and not self.lockstep:
+                stats.reaction_ms.append((sent_ns - new_pose_rx_ns) * 1e-6)
+                stats.pose_latency_ms.append(latency_ms)
+        if not self.lockstep and tick.index > 0:
+            stats.jitter_ms.append(tick.late_s * 1e3)
+        return latency_ms
 
-    def _read_inputs(self, t: float, snap, now_capture_s: float) -> None:
-        if self.lockstep or (snap.heartbeat_age_s is not None and snap.connected):
-            # In lockstep a sync just arrived: the vehicle is alive at sim time t.
-            age = 0.0 if self.lockstep else snap.heartbeat_age_s
-            if snap.heartbeat_age_s is not None:
-                self._t_heartbeat = t - age
-        att = snap.attitude
-        if att is not None and att.time_boot_ms != self._last_att_ms:
-            if self._last_att_ms is not None and att.time_boot_ms + REBOOT_BACKSTEP_MS < self._last_att_ms:
-                # The vehicle's clock restarted: it rebooted, and whatever it was doing (armed, offboard) is gone.
-                self._vehicle_reboots += 1
-                self._event(t, {"type": "vehicle_reboot", "detail": f"vehicle time_boot_ms went back from "
-                                                                    f"{self._last_att_ms} to {att.time_boot_ms}"})
-            self._last_att_ms = att.time_boot_ms
-            age = 0.0 if self.lockstep else (snap.attitude_age_s or 0.0)
-            self._t_att = t - age
-            t_att_capture = t if self.lockstep else now_capture_s - age
-            try:
-                self.estimator.update_attitude(t_att_capture, att.roll, att.pitch, att.yaw, att.rollspeed,
-                                               att.pitchspeed, att.yawspeed)
-            except ValueError as exc:
-                self._event(t, {"type": "reject", "source": "attitude", "reason": str(exc)})
-        latest = self.mocap.latest()
-        if latest is not None:
-            pose, t_rx_ns = latest
-            if pose.seq != self._last_pose_seq:
-                self._last_pose_seq = pose.seq
-                self.estimator.update_mocap(pose.t_capture_ns * 1e-9, pose.position_ned, pose.q_frd_ned,
-                                            pose.tracked)
-                if pose.tracked:
-                    self._pose = pose
-                    self._new_pose_rx_ns = t_rx_ns
-                    if self.vision is not None:
-                        self._forward(t, pose)
-                    if not self.lockstep:
-                        self.stats.transport_ms.append((t_rx_ns - pose.t_capture_ns) * 1e-6)
-                    if self.lockstep:
-                        self._t_mocap = t
-                    else:
-                        self._t_mocap = t - max(0.0, (self.wire_clock_ns() - t_rx_ns) * 1e-9)
-                if self.log is not None and self.cfg.log.log_poses:
-                    self.log.log_pose(self.cfg.body, pose, int(round(t * 1e9)) if self.lockstep else t_rx_ns)
+    # ------------------------------------------------------------------------------------------------ inputs
+    def _on_pose(self, t: float, pose, t_rx_ns: int) -> None:
+        """A new tracked pose (``LoopInputs``): forward it, count its transport time."""
+        if self.vision is not None:
+            self._forward(t, pose)
+        if not self.lockstep:
+            self.stats.transport_ms.append((t_rx_ns - pose.t_capture_ns) * 1e-6)
 
     def _forward(self, t: float, pose) -> None:
         """Mocap to the autopilot's estimator (VISION_POSITION_ESTIMATE / ODOMETRY), rate-limited by the forwarder."""
@@ -318,25 +273,7 @@ class OffboardLoop:
         except Exception as exc:  # noqa: BLE001 - forwarding is optional: count, log once, keep flying
             self.stats.send_errors += 1
             if self.stats.send_errors <= 3:
-                self._event(t, {"type": "vision_forward_error", "error": str(exc)})
-
-    def _crash_check(self, state: FlightState, snap, est: PlanarEstimate | None) -> Failsafe | None:
-        """Back on the ground without being asked to land: once airborne (above ``AIRBORNE_M``) in TAKEOFF or
-        MISSION, an altitude under ``GROUND_M`` or a landed report is a crash (outcome ``crash``)."""
-        if est is None:
-            return None
-        z = est.state.z - self.ground.z
-        if z > AIRBORNE_M:
-            self._airborne = True
-        if not self._airborne or state not in (S.TAKEOFF, S.MISSION):
-            return None
-        if z < GROUND_M or snap.landed_state == MAV_LANDED_STATE_ON_GROUND:
-            self._crashed = True
-            return Failsafe(FailsafeKind.CRASH, f"vehicle on the ground during {state.value} (z = {z:.3f} m)")
-        return None
-
-    _airborne = False
-    _crashed = False
+                self.output.event(t, {"type": "vision_forward_error", "error": str(exc)})
 
     def _fresh(self, t_last: float | None, t: float, timeout: float) -> bool:
         return t_last is not None and t - t_last <= timeout
@@ -347,15 +284,14 @@ class OffboardLoop:
             position = (est.state.x, est.y_lat, est.state.z)
         att = snap.attitude
         return FailsafeSnapshot(
-            t_mocap_s=self._t_mocap, estimate_ok=est is not None and est.is_finite(), t_attitude_s=self._t_att,
-            t_heartbeat_s=self._t_heartbeat, in_offboard=snap.in_offboard,
+            t_mocap_s=self.inputs.t_mocap, estimate_ok=est is not None and est.is_finite(),
+            t_attitude_s=self.inputs.t_att, t_heartbeat_s=self.inputs.t_heartbeat, in_offboard=snap.in_offboard,
             offboard_expected=flying and not self._pilot_override, command_finite=self._last_command_finite,
             position=position, roll=None if att is None else att.roll, pitch=None if att is None else att.pitch,
             thrust_clamped=self._last_thrust_clamped)
 
     _last_command_finite = True
     _last_thrust_clamped = False
-    _new_pose_rx_ns: int | None = None
     _theta_sp = math.nan
 
     def _flight_inputs(self, t: float, snap, est, failsafes) -> FlightInputs:
@@ -377,17 +313,17 @@ class OffboardLoop:
             streams_missing = "; ".join(self.streams.problems(self._measure_stream, snap.flavour))
         return FlightInputs(
             streams_ok=streams_ok, streams_missing=streams_missing, stop_requested=self._stop_edges(),
-            stop_done=self._job_finished("stop"), touchdown=touchdown,
-            heartbeat_ok=self._fresh(self._t_heartbeat, t, fs.heartbeat_timeout_s) and self._prep_ok,
-            mocap_fresh=self._fresh(self._t_mocap, t, fs.mocap_timeout_s) and est is not None,
-            attitude_fresh=self._fresh(self._t_att, t, fs.attitude_timeout_s),
+            stop_done=self._job_is("stop"), touchdown=touchdown,
+            heartbeat_ok=self._fresh(self.inputs.t_heartbeat, t, fs.heartbeat_timeout_s) and self._prep_ok,
+            mocap_fresh=self._fresh(self.inputs.t_mocap, t, fs.mocap_timeout_s) and est is not None,
+            attitude_fresh=self._fresh(self.inputs.t_att, t, fs.attitude_timeout_s),
             streamed_for_s=0.0 if self._stream_since is None else t - self._stream_since,
             armed=snap.armed, in_offboard=snap.in_offboard,
             landed=snap.landed_state == MAV_LANDED_STATE_ON_GROUND,
             takeoff_done=takeoff_done, mission_done=mission_done, abort_requested=abort,
-            vehicle_rebooted=self._vehicle_reboots > 0,
+            vehicle_rebooted=self.inputs.vehicle_reboots > 0,
             failsafes=land_failsafe_names(failsafes),
-            arm_rejected=self._job_failed("arm"), offboard_rejected=self._job_failed("offboard"))
+            arm_rejected=self._job_is("arm", ok=False), offboard_rejected=self._job_is("offboard", ok=False))
 
     def _resend_answer(self) -> None:
         """Lockstep: send the last answer again (the ticker calls it when the vehicle's clock does not move)."""
@@ -398,9 +334,10 @@ class OffboardLoop:
             except Exception:  # noqa: BLE001 - the next resend or the vehicle's own timeout takes over
                 self.stats.send_errors += 1
 
-    def _job_failed(self, name: str) -> bool:
+    def _job_is(self, name: str, *, ok: bool | None = None) -> bool:
+        """Whether job ``name`` was submitted and is done (with ``ok``: and succeeded, or failed)."""
         job = self._jobs.get(name)
-        return job is not None and job.done and not job.ok
+        return job is not None and job.done and (ok is None or job.ok == ok)
 
     def _settled(self, t: float, at_start: bool) -> bool:
         """Assisted take-off: at the start point, hover until the hover-thrust estimate has converged."""
@@ -409,36 +346,28 @@ class OffboardLoop:
         d = 0.0 if dob is None else dob.d
         done, converged = self.settle.update(t, at_start, hover, d)
         if done:
-            self._event(t, {"type": "hover_settled", "converged": converged, "hover_thrust": hover,
+            self.output.event(t, {"type": "hover_settled", "converged": converged, "hover_thrust": hover,
                             "hover_thrust_initial": self.hover_thrust, "disturbance_m_s2": d,
                             **({} if converged else {"reason": f"hover-thrust estimate not converged after "
                                                                f"{self.cfg.assist.settle_max_s} s at the start"})})
         return done
 
-    def _job_finished(self, name: str) -> bool:
-        job = self._jobs.get(name)
-        return job is not None and job.done
-
     def _disarm_fallbacks(self, t: float, snap, est: PlanarEstimate | None) -> None:
         """DISARM: the fallbacks of ``offboard.landing.disarm_step``, each once."""
         resting = est is not None and self.touchdown.resting(est.state.z - self.ground.z, est.state.zdot)
-        step = disarm_step(self._disarm_steps, armed=snap.armed, disarm_ok=self._job_ok("disarm"),
-                           disarm_refused=self._job_failed("disarm"), resting=resting,
+        step = disarm_step(self._disarm_steps, armed=snap.armed, disarm_ok=self._job_is("disarm", ok=True),
+                           disarm_refused=self._job_is("disarm", ok=False), resting=resting,
                            time_in_state_s=self.fsm.time_in_state(t), cfg=self.cfg.landing)
         if step is None:
             return
         self._disarm_steps.add(step.name)
         if step.reason:
-            self._event(t, {"type": "landing", "step": step.name, "reason": step.reason})
+            self.output.event(t, {"type": "landing", "step": step.name, "reason": step.reason})
         kw = {"timeout_s": self.cfg.mavlink.command_timeout_s, "retries": self.cfg.mavlink.command_retries}
         if step.name == "autopilot_land":
             self._submit("handover", lambda: self.link.land(**kw))
         elif step.name == "forced_disarm":
             self._submit("force_disarm", lambda: self.link.disarm(force=True, **kw))
-
-    def _job_ok(self, name: str) -> bool:
-        job = self._jobs.get(name)
-        return job is not None and job.ok
 
     # ------------------------------------------------------------------------------------------------ sequence
     def _maybe_prepare(self, t: float, snap) -> None:
@@ -448,10 +377,10 @@ class OffboardLoop:
         if self._prep is not None and self._prep.done and not self._prep_ok and self._aborted_reason is None:
             if self._prep.error is not None:
                 self._aborted_reason = f"vehicle preparation failed: {self._prep.error}"
-                self._event(t, {"type": "error", "reason": self._aborted_reason})
+                self.output.event(t, {"type": "error", "reason": self._aborted_reason})
             else:
                 self._prep_ok = True
-                self._event(t, {"type": "prepared", **self._prep.result})
+                self.output.event(t, {"type": "prepared", **self._prep.result})
 
     def _prepare(self) -> dict:
         self.pipeline, info = prepare_vehicle(self.link, self.cfg, self.hover_thrust, law=self.law,
@@ -479,7 +408,7 @@ class OffboardLoop:
                 if new is S.TAKEOFF:
                     self.pipeline.engage(est)
                     self.pipeline.ground_z = self.ground.z
-                    self._event(t, {"type": "ground", "z": self.ground.z, "samples": self.ground.samples})
+                    self.output.event(t, {"type": "ground", "z": self.ground.z, "samples": self.ground.samples})
                     self._profile = takeoff_profile((x, z), self.mission.start_position,
                                                     self.cfg.mission.takeoff_speed_mps, self.cfg.mission.ramp_s)
                 elif new is S.LAND:
@@ -520,10 +449,10 @@ class OffboardLoop:
             job = self._jobs.get("land")
             if job is not None and job.done and not job.ok and not self._fallback_stream:
                 self._fallback_stream = True
-                self._event(t, {"type": "failsafe_fallback",
+                self.output.event(t, {"type": "failsafe_fallback",
                                 "reason": f"autopilot LAND refused ({job.error or job.result}): level descent stream"})
             if self._fallback_stream and self.hover_thrust is not None:
-                zdot = est.state.zdot if est is not None and self._fresh(self._t_mocap, t, 0.5) else None
+                zdot = est.state.zdot if est is not None and self._fresh(self.inputs.t_mocap, t, 0.5) else None
                 sp = fallback_descent_setpoint(self.hover_thrust, yaw, self.cfg.failsafe.fallback_thrust_ratio, zdot)
                 return sp, None, None, None, False
             # LAND accepted (or pending): the autopilot flies; lockstep still answers its sync.
@@ -534,7 +463,7 @@ class OffboardLoop:
             return sp, None, None, None, False
         if state is S.STOPPING and self._stop_airborne and self.hover_thrust is not None:
             # Until the autopilot's LAND takes over: level and descending (its own LAND then ignores us).
-            zdot = est.state.zdot if est is not None and self._fresh(self._t_mocap, t, 0.5) else None
+            zdot = est.state.zdot if est is not None and self._fresh(self.inputs.t_mocap, t, 0.5) else None
             sp = fallback_descent_setpoint(self.hover_thrust, yaw, self.cfg.failsafe.fallback_thrust_ratio, zdot)
             return sp, None, None, None, False
         if state.runs_law and est is not None and self.pipeline is not None:
@@ -551,7 +480,7 @@ class OffboardLoop:
         out = self.pipeline.step(t_phase, dt, est, ref, assist=self._assisted(state))
         if out.law_error is not None:
             self.stats.law_errors += 1
-            self._event(t, {"type": "law_error", "error": out.law_error})
+            self.output.event(t, {"type": "law_error", "error": out.law_error})
         self._last_command_finite = out.finite
         if not out.finite:
             self.stats.nonfinite_commands += 1
@@ -567,30 +496,3 @@ class OffboardLoop:
         a = self.cfg.assist
         return (state is S.TAKEOFF and a.assists_takeoff) or (state is S.LAND and a.assists_landing)
 
-    # ------------------------------------------------------------------------------------------------ output
-    def _event(self, t: float, event: dict) -> None:
-        event = {"t": t, **event}
-        self.events.append(event)
-        if self.log is not None:
-            self.log.log_event(event, log_time_ns=self._log_time_ns(t))
-
-    def _log_time_ns(self, t: float) -> int | None:
-        return int(round(t * 1e9)) if self.lockstep else None
-
-    def _log_tick(self, tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped,
-                  snap) -> None:
-        if self.log is None:
-            return
-        rec = tick_record(tick, state.value, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped,
-                          snap, self._pose, mission=state is S.MISSION, assist=self._assisted(state),
-                          pipeline=self.pipeline)
-        self.log.log_tick(rec, log_time_ns=self._log_time_ns(tick.t))
-
-    def _status(self, t: float, state, est, latency_ms) -> None:
-        if self.on_status is None or t - self._last_status < 0.5:
-            return
-        self._last_status = t
-        self.on_status({"t": t, "state": state.value, "x": None if est is None else est.state.x,
-                        "z": None if est is None else est.state.z, "latency_ms": latency_ms,
-                        "ticks": self.stats.ticks, "overruns": self.ticker.overruns,
-                        "mocap_rejects": sum(self.mocap.rejects.values())})
