@@ -89,6 +89,11 @@ class AssistConfig:
     """Command roll and pitch in the autopilot's attitude frame (``AttitudeAlignment``)."""
     attitude_alignment_tau_s: float = setting(0.2, gt=0)
     """Time constant of the attitude alignment."""
+    rate_bias_bandwidth_rad_s: float = setting(0.5, gt=0, le=50)
+    """Bandwidth of the autopilot's pitch-rate bias observer against the mocap pitch (``AttitudeAlignment``). Above
+    NS's own bandwidth (~1 rad/s) the observer also takes the low-frequency part of the gyro's noise off the rate
+    the law sees and puts it back on the rate sent, which the autopilot's rate loop (flying that same noisy gyro)
+    otherwise turns into a wandering true pitch (docs/flying/augmentation.md)."""
     rate_observer_hz: float = setting(2.0, ge=0)
     """A torque law's pitch rate is the rate it commanded plus the measured tracking error low-passed at this
     frequency (``CommandedRateObserver``; 0 = the measured rate)."""

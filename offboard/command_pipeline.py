@@ -107,7 +107,8 @@ class CommandPipeline:
                                                     a.disturbance_max_m_s2)
         self.alignment: AttitudeAlignment | None = None
         if a.enabled and a.attitude_alignment:
-            self.alignment = AttitudeAlignment(a.attitude_alignment_tau_s)
+            self.alignment = AttitudeAlignment(a.attitude_alignment_tau_s,
+                                               bias_bandwidth_rad_s=a.rate_bias_bandwidth_rad_s)
         self.rate_observer: CommandedRateObserver | None = None
         if a.enabled and a.rate_observer_hz > 0:
             self.rate_observer = CommandedRateObserver(a.rate_observer_hz)

@@ -278,3 +278,16 @@ def test_paper_exact_runs_have_none_of_it():
     assert not cfg.assist.assists_takeoff and not cfg.assist.assists_landing
     with pytest.raises(ValueError, match="assist.takeoff must be one of"):
         config_from_dict({"assist": {"takeoff": "pilot"}})
+
+
+def test_rate_bias_bandwidth_reaches_the_alignment():
+    """``[assist] rate_bias_bandwidth_rad_s`` is the alignment's bias-observer bandwidth (default 0.5 rad/s)."""
+    from dataclasses import replace
+
+    from offboard.command_pipeline import CommandPipeline
+    from offboard.config import OffboardConfig
+
+    cfg = OffboardConfig(controller="ns")
+    assert CommandPipeline(cfg, 0.5).alignment.bias_w == 0.5
+    cfg = replace(cfg, assist=replace(cfg.assist, rate_bias_bandwidth_rad_s=5.0))
+    assert CommandPipeline(cfg, 0.5).alignment.bias_w == 5.0
