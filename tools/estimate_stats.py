@@ -6,7 +6,7 @@ mocap is the simulator's ground truth (``pvtol mocap-from-mavlink --source hil_s
 is the estimator's error. ``estimate_error_stats`` summarises it as the simulated vehicle's ``[sensors]`` keys
 model it (``sim_bridge.sensors``): the wandering pitch error's std and correlation time (``attitude_walk_rad``,
 ``attitude_walk_tau_s``) and the white noise on the reported pitch rate (``gyro_noise_rad_s``), so a recorded real
-flight and a simulated one are compared figure for figure (tests/vehicle/test_vehicle_sensors_sih.py).
+flight and a simulated one are compared figure for figure (tests/sim_bridge/test_vehicle_sensors_sih.py).
 """
 
 from __future__ import annotations

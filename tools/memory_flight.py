@@ -7,7 +7,7 @@ flight log). Only the transports change: MAVLink datagrams, still packed, signed
 through an ``interfaces.memory_channel.DatagramPipe`` (``sim_bridge.memory_link`` / ``offboard.memory_transport``,
 with an optional ``sim_bridge.memory_relay`` for MAVLink faults), and the native pose payloads through a
 ``MemoryBus`` instead of Zenoh. The lockstep handshake is unchanged, so the flight is the UDP + Zenoh flight, bit for
-bit (``tests/sim/test_memory_flight.py``); the socket path stays the reference and what ``pvtol demo`` / ``pvtol
+bit (``tests/tools/test_memory_flight.py``); the socket path stays the reference and what ``pvtol demo`` / ``pvtol
 fly`` use.
 
 The vehicle's log lines are kept per flight (``vehicle_log``) instead of going to this process's stderr.

@@ -2,7 +2,7 @@
 vehicle answered, normalised so that two vehicles can be compared (``pvtol transcript``).
 
 Why: the simulated vehicle was written by the same hands as the loop. Recorded against real ArduCopter and PX4
-SITLs, the transcripts are committed as test data (``tests/vehicle/data/transcript-*.json``); the conformance tests
+SITLs, the transcripts are committed as test data (``tests/sim_bridge/data/transcript-*.json``); the conformance tests
 play the same script against ``pvtol vehicle`` and check that it answers the same way (issue 10), so CI keeps the
 simulated vehicle honest without a SITL binary.
 

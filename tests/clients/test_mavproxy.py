@@ -21,7 +21,7 @@ import time
 import pytest
 
 from tests.clients.mavproxy_process import MavproxyProcess
-from tests.vehicle.helpers import start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import start_vehicle, vehicle_config
 
 HOVER = {"px4": "MPC_THR_HOVER", "ardupilot": "MOT_THST_HOVER"}
 REFUSED = {"px4": "TEMPORARILY_REJECTED", "ardupilot": "FAILED"}

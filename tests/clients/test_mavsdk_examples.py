@@ -29,7 +29,7 @@ pytest.importorskip("mavsdk")
 
 from tests.clients.mavsdk_examples import health, offboard_attitude, offboard_attitude_rate  # noqa: E402
 from tests.clients.vehicle_observer import Altitudes  # noqa: E402
-from tests.vehicle.helpers import start_vehicle, vehicle_config  # noqa: E402
+from tests.sim_bridge.helpers import start_vehicle, vehicle_config  # noqa: E402
 
 
 def _fly(autopilot: str, flow):

@@ -31,7 +31,7 @@ from tests.clients.grpc_example_runner import MARKER, UPSTREAM_URL, git_blob_id,
 from tests.clients.grpc_examples import EXAMPLES_DIR, ExampleProcess, VehicleProcess, mavsdk_server_missing
 from tests.clients.vehicle_observer import Altitudes
 from tests.conftest import free_udp_port
-from tests.vehicle.helpers import start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import start_vehicle, vehicle_config
 
 _MISSING = mavsdk_server_missing()
 _SKIP = pytest.mark.skipif(_MISSING is not None, reason=f"literal MAVSDK-Python examples: {_MISSING}")

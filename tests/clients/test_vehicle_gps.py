@@ -14,7 +14,7 @@ import pytest
 
 from interfaces.mavlink import mavlink as M
 from sim_bridge.config import config_from_mapping
-from tests.vehicle.helpers import Client, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, start_vehicle, vehicle_config
 
 LOCATION = (47.397742, 8.545594, 488.0)
 GPS_BIT = M.MAV_SYS_STATUS_SENSOR_GPS

@@ -7,7 +7,7 @@ replayed signed frame is refused by the timestamp rule (older than the stream's 
 minute old); a forged frame cannot poison the timestamp state (pymavlink's own check can be poisoned, see
 ``test_pymavlink_stock_check_can_be_poisoned``); our outgoing timestamps follow the wall clock; the key never shows
 in reprs, logs, exceptions or the flight-log config. The check itself is ``interfaces.mavlink_signing``, shared with
-the simulated vehicle; the vehicle side and a signed flight end to end are ``tests/vehicle/test_vehicle_signing.py``
+the simulated vehicle; the vehicle side and a signed flight end to end are ``tests/sim_bridge/test_vehicle_signing.py``
 and ``tests/e2e/test_signed_flight.py``.
 """
 

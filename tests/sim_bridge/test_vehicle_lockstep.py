@@ -10,7 +10,7 @@ import pytest
 
 from interfaces.pose_wire import decode_pose, pose_key
 from interfaces.zenoh_session import open_session
-from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 NOISY = {"attitude_noise_rad": 0.002, "gyro_noise_rad_s": 0.01, "position_noise_m": 0.001, "seed": 7}
 

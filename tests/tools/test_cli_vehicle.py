@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import free_udp_port
-from tests.vehicle.helpers import Client, M
+from tests.sim_bridge.helpers import Client, M
 from tools.cli import build_parser
 from tools.commands.vehicle import build_config
 

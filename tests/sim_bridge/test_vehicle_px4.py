@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from tests.vehicle.helpers import NO_SETPOINT, Client, LockstepDriver, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import NO_SETPOINT, Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 PX4_PARAMS = (("COM_OF_LOSS_T", 0.5), ("MPC_LAND_SPEED", 1.5), ("COM_DISARM_LAND", 0.5))
 

@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 AP_PARAMS = (("GUID_TIMEOUT", 0.5), ("LAND_SPEED", 150))
 

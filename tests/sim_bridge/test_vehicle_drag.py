@@ -23,7 +23,7 @@ DRAG = [
 
 def test_derivatives_with_and_without_drag():
     """With SIH_KDV / SIH_KDW the accelerations lose kdv v / m and kdw w / J; with both 0 they are the paper's
-    Eqs. 2-4 operation for operation (the bit-for-bit tests in tests/sim keep holding)."""
+    Eqs. 2-4 operation for operation (the bit-for-bit tests in tests/sim_bridge/test_plant.py keep holding)."""
     y = (0.1, 0.8, 2.0, -0.5, 0.2, 0.3)
     p0 = PlantParams(eps=0.05)
     d0 = derivatives(y, 12.0, 0.4, p0)

@@ -15,7 +15,7 @@ import pytest
 
 from interfaces.mavlink import mavlink
 from sim_bridge.statustext import StatustextChunker
-from tests.vehicle.helpers import Client, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, start_vehicle, vehicle_config
 
 M = mavlink
 FTP_HDR = struct.Struct("<HBBBBBBI")

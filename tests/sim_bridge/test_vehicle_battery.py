@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from sim_bridge.sensors import Battery, BatteryParams
-from tests.vehicle.test_vehicle_thrust import _hover_sim
+from tests.sim_bridge.test_vehicle_thrust import _hover_sim
 
 
 def test_voltage_sags_with_load_and_falls_with_discharge():

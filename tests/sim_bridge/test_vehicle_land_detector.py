@@ -13,7 +13,7 @@ from sim_bridge.config import VehicleConfig
 from sim_bridge.land_detector import ArduCopterLandDetector, Hysteresis, Px4LandDetector
 from sim_bridge.setpoints import decode_attitude_target
 from sim_bridge.vehicle_model import VehicleModel
-from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 PX4_P = {"MPC_THR_MIN": 0.12, "MPC_THR_HOVER": 0.5, "MPC_MANTHR_MIN": 0.08, "LNDMC_Z_VEL_MAX": 0.25,
          "LNDMC_XY_VEL_MAX": 1.5, "LNDMC_ROT_MAX": 20.0}

@@ -22,7 +22,7 @@ from interfaces import mavlink_signing
 from interfaces.mavlink import mavutil
 from offboard.mavlink_link import MavlinkLink
 from sim_bridge.config import load_config
-from tests.vehicle.helpers import Client, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, M, start_vehicle, vehicle_config
 from tools.cli import build_parser
 from tools.commands.vehicle import build_config
 

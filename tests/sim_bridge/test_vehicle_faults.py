@@ -13,7 +13,7 @@ from sim_bridge.airframe import Airframe
 from sim_bridge.config import AirframeConfig, MocapConfig, SimConfig, VehicleConfig, config_from_dict
 from sim_bridge.plant import Plant, PlantParams
 from sim_bridge.vehicle_model import VehicleModel
-from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 
 # -- config ---------------------------------------------------------------------------------------------------------

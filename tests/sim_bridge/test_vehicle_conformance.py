@@ -1,5 +1,5 @@
 """The simulated vehicle answers the MAVLink conformance script (``tools/transcript.py``) the way the real SITLs did:
-``tests/vehicle/data/transcript-*.json`` were recorded from ArduCopter SITL and PX4 SIH SITL (``pvtol transcript
+``tests/sim_bridge/data/transcript-*.json`` were recorded from ArduCopter SITL and PX4 SIH SITL (``pvtol transcript
 --sitl``). Differences on purpose are listed with their reason."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.vehicle.helpers import start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import start_vehicle, vehicle_config
 from tools.transcript import compare, record
 
 DATA = Path(__file__).parent / "data"

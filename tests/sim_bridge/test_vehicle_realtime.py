@@ -14,7 +14,7 @@ import pytest
 
 from interfaces.mavlink import mavutil
 from tests.conftest import free_tcp_port
-from tests.vehicle.helpers import Client, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, M, start_vehicle, vehicle_config
 
 pytestmark = pytest.mark.realtime
 

@@ -1,6 +1,6 @@
 """The simulated vehicle's attitude-estimate errors against PX4 SIH's, recorded from real SITL flights.
 
-tests/vehicle/data/sih-estimate.json holds what tools.estimate_stats measured on seven real PX4 SIH flights (the
+tests/sim_bridge/data/sih-estimate.json holds what tools.estimate_stats measured on seven real PX4 SIH flights (the
 SITL built from source, tools/sitl.py; mocap = SIH's HIL_STATE_QUATERNION ground truth): EKF2's pitch wanders
 0.3-0.9 deg (std) from the truth with 2-8 s correlation time around a -0.4..-1.6 deg mean, and the reported pitch
 rate carries 0.024 rad/s of white noise (the filtered angular velocity PX4 publishes, vehicle_angular_velocity, as

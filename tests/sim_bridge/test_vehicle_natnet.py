@@ -11,7 +11,7 @@ from offboard.mocap_input import MocapInput
 from sim_bridge.config import MocapConfig
 from tests.conftest import free_tcp_port, free_udp_port
 from tests.tools.natnet_fixtures import BridgeThread, session_to
-from tests.vehicle.helpers import start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import start_vehicle, vehicle_config
 from tools.mocap_bridge.config import BodySpec, MocapBridgeConfig
 
 

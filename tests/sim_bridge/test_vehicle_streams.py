@@ -11,7 +11,7 @@ import pytest
 from sim_bridge.config import VehicleConfig
 from sim_bridge.params import ParamTable
 from sim_bridge.streams import ALWAYS_ON_HZ, PX4_ONBOARD_HZ, _ap_group_hz, boot_rates_hz
-from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 ID = {
     "ATTITUDE": M.MAVLINK_MSG_ID_ATTITUDE,
