@@ -25,6 +25,7 @@ from offboard.flight_log import (
     encode_json,
     read_flight_log,
 )
+from tools.disk_faults import FullDisk, SlowDisk, log_file_fault
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -119,44 +120,35 @@ def test_open_fails_early_naming_the_path(tmp_path):
 
 @pytest.mark.realtime  # a wall-clock bound on each call: on a loaded machine a preemption can exceed it
 def test_logging_never_blocks_and_counts_drops(tmp_path):
-    log = FlightLogWriter.open(tmp_path / "slow.mcap", queue_size=64)
-    real_add = log._mcap.add_message
-
-    def slow_add(**kw):  # a disk that stalls for 50 ms per message
-        time.sleep(0.05)
-        real_add(**kw)
-
-    log._mcap.add_message = slow_add
-    worst = 0.0
-    results = []
-    for k in range(2000):
-        t0 = time.perf_counter()
-        results.append(log.log_tick({"k": k}))
-        worst = max(worst, time.perf_counter() - t0)
-    # Never waits for the disk: one wait would cost the 50 ms stall (a loaded machine may preempt a call for a few ms).
-    assert worst < 0.025
-    assert log.dropped > 1800 and results.count(False) == log.dropped
-    log._mcap.add_message = real_add
-    log.close()
+    disk = SlowDisk(write_s=0.2, flush_s=0.2, stall_every=0)  # a disk that stalls for 200 ms per write and flush
+    with log_file_fault(disk):
+        log = FlightLogWriter.open(tmp_path / "slow.mcap", queue_size=64)
+        worst = 0.0
+        results = []
+        for k in range(2000):
+            t0 = time.perf_counter()
+            results.append(log.log_tick({"k": k}))
+            worst = max(worst, time.perf_counter() - t0)
+        # Never waits for the disk: one wait would cost a 200 ms stall (a loaded machine may preempt a call for a
+        # few ms).
+        assert worst < 0.025
+        assert log.dropped > 1800 and results.count(False) == log.dropped
+        log.close()
     fl = read_flight_log(tmp_path / "slow.mcap")
     assert len(fl.ticks) == 2000 - log.dropped
     assert fl.metadata["pvtol.flight_log"]["dropped"] == str(log.dropped)
 
 
 def test_write_error_stops_the_writer_not_the_loop(tmp_path):
-    log = FlightLogWriter.open(tmp_path / "full.mcap")
-
-    def disk_full(**kw):
-        raise OSError(28, "No space left on device")
-
-    log._mcap.add_message = disk_full
-    log.log_tick({"k": 0})
-    deadline = time.monotonic() + 2.0
-    while log.error is None and time.monotonic() < deadline:
-        time.sleep(0.005)
-    assert isinstance(log.error, OSError) and not log.healthy
-    assert log.log_tick({"k": 1}) is False  # no exception for the loop
-    log.close()
+    with log_file_fault(FullDisk(capacity=0)):  # the disk fills up once the log is open
+        log = FlightLogWriter.open(tmp_path / "full.mcap")
+        log.log_tick({"k": 0})
+        deadline = time.monotonic() + 2.0
+        while log.error is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert isinstance(log.error, OSError) and not log.healthy
+        assert log.log_tick({"k": 1}) is False  # no exception for the loop
+        log.close()
     assert log.dropped >= 1
 
 
