@@ -39,6 +39,7 @@ that bookkeeping).
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from interfaces.config_schema import check, setting
@@ -188,146 +189,185 @@ def transition(state: FlightState, inputs: FlightInputs, t: float, *, entered_t:
     """
     S = FlightState
     i = inputs
-    stay = (state, "")
+    if state.terminal:
+        return state, ""
 
     def timed_out(limit: float | None) -> bool:
         return _timed_out(limit, t, entered_t)
 
-    if state.terminal:
-        return stay
-
     if i.stop_requested:
-        if state is S.STOPPING:
-            return S.DONE, "second stop request: exiting now"
-        if state is S.WAIT_INPUTS or (state in _PREFLIGHT and not i.armed):
-            return S.ABORTED, "stop requested"
-        if state in (S.PILOT_OVERRIDE, S.FAILSAFE_LAND):
-            return S.DONE, f"stop requested during {state.value}: the {_WHO_FLIES[state]} keeps control"
-        if not i.armed:
-            return S.DONE, "stop requested (vehicle disarmed)"
-        return S.STOPPING, f"stop requested during {state.value}"
-    if state is S.STOPPING:
-        if i.stop_done:
-            return S.DONE, "stop: command answered"
-        if not i.armed:
-            return S.DONE, "stop: vehicle disarmed"
-        if timed_out(config.stop_timeout_s):
-            return S.DONE, f"stop: no answer after {config.stop_timeout_s} s"
-        return stay
-
-    if state is S.WAIT_INPUTS:
-        if i.abort_requested:
-            return S.ABORTED, "abort requested while waiting for inputs"
-        if i.inputs_ok and i.streams_ok:
-            return S.STREAM_IDLE, "inputs ready: heartbeat, mocap and attitude fresh, telemetry streams arriving"
-        if timed_out(config.wait_inputs_timeout_s):
-            return S.ABORTED, f"inputs not ready after {config.wait_inputs_timeout_s} s (missing: " \
-                              f"{i.missing_inputs()})"
-        return stay
-
-    if state in _PREFLIGHT:
-        if i.abort_requested:
-            return (S.DISARM, "abort requested (armed): disarming") if i.armed else (S.ABORTED, "abort requested")
-        if not i.inputs_ok:
-            if i.armed:
-                return S.DISARM, f"inputs lost before takeoff ({i.missing_inputs()}): disarming"
-            return S.WAIT_INPUTS, f"inputs lost before takeoff ({i.missing_inputs()})"
-        if state is S.STREAM_IDLE:
-            if i.streamed_for_s >= config.min_idle_stream_s:
-                return S.ARMING, f"idle setpoints streamed for {i.streamed_for_s:.2f} s"
-            return stay
-        if state is S.ARMING:
-            if i.armed:
-                return S.ENTER_OFFBOARD, "vehicle armed"
-            if i.arm_rejected:
-                return S.ABORTED, "arming rejected by the vehicle"
-            if timed_out(config.arm_timeout_s):
-                return S.ABORTED, f"vehicle not armed after {config.arm_timeout_s} s"
-            return stay
-        # ENTER_OFFBOARD
-        if not i.armed:
-            return S.ABORTED, "vehicle disarmed before entering offboard"
-        if i.in_offboard:
-            return S.TAKEOFF, "vehicle in offboard mode"
-        if i.offboard_rejected:
-            return S.DISARM, "offboard mode rejected by the vehicle: disarming"
-        if timed_out(config.offboard_timeout_s):
-            return S.DISARM, f"offboard mode not entered after {config.offboard_timeout_s} s: disarming"
-        return stay
-
-    if (state in _LAW_STATES or state is S.FAILSAFE_LAND) and i.vehicle_rebooted:
+        step = _on_stop_request(state, i)
+    elif state is S.STOPPING:
+        step = _stopping(i, timed_out, config)
+    elif state is S.WAIT_INPUTS:
+        step = _wait_inputs(i, timed_out, config)
+    elif state in _PREFLIGHT:
+        step = _preflight(state, i, timed_out, config)
+    elif (state in _LAW_STATES or state is S.FAILSAFE_LAND) and i.vehicle_rebooted:
         # Its arming, mode and our setpoint stream are gone with the old boot: never re-arm on our own.
-        return S.DONE, f"vehicle rebooted during {state.value}: stop commanding"
-    if state in _LAW_STATES:
-        if not i.armed and i.landed:
-            # The autopilot disarmed itself on the ground (e.g. a takeoff that never lifted off): nobody took over.
-            return S.DONE, f"vehicle disarmed itself on the ground during {state.value} (autopilot auto-disarm)"
-        # Pilot first: out of offboard we must not command, whatever else is wrong.
-        if not i.in_offboard:
-            return S.PILOT_OVERRIDE, f"vehicle left offboard during {state.value} (pilot took over): " \
-                                     "stop commanding"
-        if not i.armed:
-            return S.PILOT_OVERRIDE, f"vehicle disarmed during {state.value}: stop commanding"
-        if i.failsafes:
-            return S.FAILSAFE_LAND, "failsafe: " + ", ".join(i.failsafes)
-        if state is S.LAND:
-            if i.landed or i.touchdown:
-                return S.SPOOL_DOWN, "touched down: thrust to idle" if i.touchdown else "landed: thrust to idle"
-            if i.abort_requested:
-                return S.FAILSAFE_LAND, "second abort during landing: autopilot LAND"
-            if timed_out(config.land_timeout_s):
-                return S.FAILSAFE_LAND, f"not landed after {config.land_timeout_s} s: autopilot LAND"
-            return stay
+        step = S.DONE, f"vehicle rebooted during {state.value}: stop commanding"
+    elif state in _LAW_STATES:
+        step = _flying(state, i, timed_out, config)
+    elif state in _AFTER_FLIGHT:
+        step = _AFTER_FLIGHT[state](i, timed_out, config)
+    else:  # pragma: no cover
+        raise AssertionError(f"unhandled state {state}")
+    return (state, "") if step is None else step
+
+
+# Each phase's rules: the next state and the reason, or None to stay. ``timed_out(limit)``: ``limit`` seconds have
+# passed since the state was entered.
+Step = tuple[FlightState, str] | None
+TimedOut = Callable[[float | None], bool]
+
+
+def _on_stop_request(state: FlightState, i: FlightInputs) -> Step:
+    S = FlightState
+    if state is S.STOPPING:
+        return S.DONE, "second stop request: exiting now"
+    if state is S.WAIT_INPUTS or (state in _PREFLIGHT and not i.armed):
+        return S.ABORTED, "stop requested"
+    if state in (S.PILOT_OVERRIDE, S.FAILSAFE_LAND):
+        return S.DONE, f"stop requested during {state.value}: the {_WHO_FLIES[state]} keeps control"
+    if not i.armed:
+        return S.DONE, "stop requested (vehicle disarmed)"
+    return S.STOPPING, f"stop requested during {state.value}"
+
+
+def _stopping(i: FlightInputs, timed_out: TimedOut, config: FsmConfig) -> Step:
+    S = FlightState
+    if i.stop_done:
+        return S.DONE, "stop: command answered"
+    if not i.armed:
+        return S.DONE, "stop: vehicle disarmed"
+    if timed_out(config.stop_timeout_s):
+        return S.DONE, f"stop: no answer after {config.stop_timeout_s} s"
+    return None
+
+
+def _wait_inputs(i: FlightInputs, timed_out: TimedOut, config: FsmConfig) -> Step:
+    S = FlightState
+    if i.abort_requested:
+        return S.ABORTED, "abort requested while waiting for inputs"
+    if i.inputs_ok and i.streams_ok:
+        return S.STREAM_IDLE, "inputs ready: heartbeat, mocap and attitude fresh, telemetry streams arriving"
+    if timed_out(config.wait_inputs_timeout_s):
+        return S.ABORTED, f"inputs not ready after {config.wait_inputs_timeout_s} s (missing: " \
+                          f"{i.missing_inputs()})"
+    return None
+
+
+def _preflight(state: FlightState, i: FlightInputs, timed_out: TimedOut, config: FsmConfig) -> Step:
+    S = FlightState
+    if i.abort_requested:
+        return (S.DISARM, "abort requested (armed): disarming") if i.armed else (S.ABORTED, "abort requested")
+    if not i.inputs_ok:
+        if i.armed:
+            return S.DISARM, f"inputs lost before takeoff ({i.missing_inputs()}): disarming"
+        return S.WAIT_INPUTS, f"inputs lost before takeoff ({i.missing_inputs()})"
+    if state is S.STREAM_IDLE:
+        if i.streamed_for_s >= config.min_idle_stream_s:
+            return S.ARMING, f"idle setpoints streamed for {i.streamed_for_s:.2f} s"
+        return None
+    if state is S.ARMING:
+        if i.armed:
+            return S.ENTER_OFFBOARD, "vehicle armed"
+        if i.arm_rejected:
+            return S.ABORTED, "arming rejected by the vehicle"
+        if timed_out(config.arm_timeout_s):
+            return S.ABORTED, f"vehicle not armed after {config.arm_timeout_s} s"
+        return None
+    # ENTER_OFFBOARD
+    if not i.armed:
+        return S.ABORTED, "vehicle disarmed before entering offboard"
+    if i.in_offboard:
+        return S.TAKEOFF, "vehicle in offboard mode"
+    if i.offboard_rejected:
+        return S.DISARM, "offboard mode rejected by the vehicle: disarming"
+    if timed_out(config.offboard_timeout_s):
+        return S.DISARM, f"offboard mode not entered after {config.offboard_timeout_s} s: disarming"
+    return None
+
+
+def _flying(state: FlightState, i: FlightInputs, timed_out: TimedOut, config: FsmConfig) -> Step:
+    """TAKEOFF, MISSION, LAND: the law flies."""
+    S = FlightState
+    if not i.armed and i.landed:
+        # The autopilot disarmed itself on the ground (e.g. a takeoff that never lifted off): nobody took over.
+        return S.DONE, f"vehicle disarmed itself on the ground during {state.value} (autopilot auto-disarm)"
+    # Pilot first: out of offboard we must not command, whatever else is wrong.
+    if not i.in_offboard:
+        return S.PILOT_OVERRIDE, f"vehicle left offboard during {state.value} (pilot took over): " \
+                                 "stop commanding"
+    if not i.armed:
+        return S.PILOT_OVERRIDE, f"vehicle disarmed during {state.value}: stop commanding"
+    if i.failsafes:
+        return S.FAILSAFE_LAND, "failsafe: " + ", ".join(i.failsafes)
+    if state is S.LAND:
+        if i.landed or i.touchdown:
+            return S.SPOOL_DOWN, "touched down: thrust to idle" if i.touchdown else "landed: thrust to idle"
         if i.abort_requested:
-            return S.LAND, f"abort requested during {state.value}: landing"
-        if state is S.TAKEOFF:
-            if i.takeoff_done:
-                return S.MISSION, "at the mission start"
-            if timed_out(config.takeoff_timeout_s):
-                return S.LAND, f"mission start not reached after {config.takeoff_timeout_s} s: landing"
-            return stay
-        if i.mission_done:
-            return S.LAND, "mission complete: landing"
-        return stay
+            return S.FAILSAFE_LAND, "second abort during landing: autopilot LAND"
+        if timed_out(config.land_timeout_s):
+            return S.FAILSAFE_LAND, f"not landed after {config.land_timeout_s} s: autopilot LAND"
+        return None
+    if i.abort_requested:
+        return S.LAND, f"abort requested during {state.value}: landing"
+    if state is S.TAKEOFF:
+        if i.takeoff_done:
+            return S.MISSION, "at the mission start"
+        if timed_out(config.takeoff_timeout_s):
+            return S.LAND, f"mission start not reached after {config.takeoff_timeout_s} s: landing"
+        return None
+    if i.mission_done:
+        return S.LAND, "mission complete: landing"
+    return None
 
-    if state is S.SPOOL_DOWN:
-        if i.vehicle_rebooted:
-            return S.DONE, "vehicle rebooted during spool_down: stop commanding"
-        if not i.armed:
-            return S.DONE, "vehicle disarmed itself on the ground"
-        if not i.in_offboard:
-            return S.PILOT_OVERRIDE, "vehicle left offboard during spool_down (pilot took over): stop commanding"
-        if i.landed and timed_out(config.spool_down_s):
-            return S.DISARM, "landed (the autopilot reports on ground)"
-        if timed_out(config.spool_down_s + config.landed_wait_s):
-            return S.DISARM, f"thrust idle for {config.landed_wait_s} s and the autopilot does not report landed: " \
-                             "disarming"
-        return stay
 
-    if state is S.FAILSAFE_LAND:
-        if not i.armed:
-            return S.DONE, "disarmed after failsafe landing"
-        if i.landed:
-            return S.DISARM, "landed after failsafe"
-        if timed_out(config.failsafe_land_timeout_s):
-            return S.DONE, f"autopilot LAND not finished after {config.failsafe_land_timeout_s} s: stop; the " \
-                           "autopilot keeps control"
-        return stay
+def _spool_down(i: FlightInputs, timed_out: TimedOut, config: FsmConfig) -> Step:
+    S = FlightState
+    if i.vehicle_rebooted:
+        return S.DONE, "vehicle rebooted during spool_down: stop commanding"
+    if not i.armed:
+        return S.DONE, "vehicle disarmed itself on the ground"
+    if not i.in_offboard:
+        return S.PILOT_OVERRIDE, "vehicle left offboard during spool_down (pilot took over): stop commanding"
+    if i.landed and timed_out(config.spool_down_s):
+        return S.DISARM, "landed (the autopilot reports on ground)"
+    if timed_out(config.spool_down_s + config.landed_wait_s):
+        return S.DISARM, f"thrust idle for {config.landed_wait_s} s and the autopilot does not report landed: " \
+                         "disarming"
+    return None
 
-    if state is S.DISARM:
-        if not i.armed:
-            return S.DONE, "vehicle disarmed"
-        if timed_out(config.disarm_timeout_s):
-            return S.DONE, f"disarm not confirmed after {config.disarm_timeout_s} s (vehicle may still be armed; " \
-                           "its auto-disarm takes over)"
-        return stay
 
-    if state is S.PILOT_OVERRIDE:
-        if not i.armed:
-            return S.DONE, "vehicle disarmed by the pilot"
-        return stay
+def _failsafe_land(i: FlightInputs, timed_out: TimedOut, config: FsmConfig) -> Step:
+    S = FlightState
+    if not i.armed:
+        return S.DONE, "disarmed after failsafe landing"
+    if i.landed:
+        return S.DISARM, "landed after failsafe"
+    if timed_out(config.failsafe_land_timeout_s):
+        return S.DONE, f"autopilot LAND not finished after {config.failsafe_land_timeout_s} s: stop; the " \
+                       "autopilot keeps control"
+    return None
 
-    raise AssertionError(f"unhandled state {state}")  # pragma: no cover
+
+def _disarm(i: FlightInputs, timed_out: TimedOut, config: FsmConfig) -> Step:
+    S = FlightState
+    if not i.armed:
+        return S.DONE, "vehicle disarmed"
+    if timed_out(config.disarm_timeout_s):
+        return S.DONE, f"disarm not confirmed after {config.disarm_timeout_s} s (vehicle may still be armed; " \
+                       "its auto-disarm takes over)"
+    return None
+
+
+def _pilot_override(i: FlightInputs, timed_out: TimedOut, config: FsmConfig) -> Step:
+    return (FlightState.DONE, "vehicle disarmed by the pilot") if not i.armed else None
+
+
+_AFTER_FLIGHT = {FlightState.SPOOL_DOWN: _spool_down, FlightState.FAILSAFE_LAND: _failsafe_land,
+                 FlightState.DISARM: _disarm, FlightState.PILOT_OVERRIDE: _pilot_override}
 
 
 OUTCOMES = ("completed", "failsafe", "crash", "pilot_override", "aborted", "vehicle_lost")
