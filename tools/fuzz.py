@@ -21,13 +21,14 @@ lets about one such frame in 2**16 through as a different, valid message; those 
 (not failures): the value checks must still keep the snapshot sane, and only signing closes that gap.
 
 ``fuzz_link(link, link_corpus(seed, n))`` feeds a ``MavlinkLink``'s own datagram handler in-process
-(``_ingest``, exactly what its reader thread calls for each datagram) and checks, per datagram: it returns (no
-exception escapes, no handler error), it takes < ``hang_s`` of CPU time (and < 5 ``hang_s`` of wall time), the
-expected counter grew by one, the sum of the outcome counters grew by >= 1 (every input leaves a counted trace);
-every ``check_every`` datagrams: the snapshot is sane (finite attitude within the link's limits, a unit
-quaternion, bounded mailboxes).
-``send_udp`` sends a corpus over a real socket. ``vehicle_corpus`` builds the frames a vehicle receives (setpoints,
-commands, parameters) with hostile values; ``mocap_payloads`` a hostile native pose stream for the mocap input.
+(``link.reader.ingest``, exactly what its reader thread calls for each datagram) and checks, per datagram: it
+returns (no exception escapes, no handler error), it takes < ``hang_s`` of CPU time (and < 5 ``hang_s`` of wall
+time), the expected counter grew by one, the sum of the outcome counters grew by >= 1 (every input leaves a
+counted trace); every ``check_every`` datagrams: the snapshot is sane (finite attitude within the link's limits, a
+unit quaternion, bounded mailboxes).
+``send_udp`` sends a corpus over a real socket. The other two doors have their corpora beside this module:
+``tools.fuzz_vehicle.vehicle_corpus`` (the frames a vehicle receives: setpoints, commands, parameters, with hostile
+values) and ``tools.fuzz_mocap.mocap_payloads`` (a hostile native pose stream for the mocap input).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ HOSTILE_FLOATS = (math.nan, math.inf, -math.inf, F32_MAX, -F32_MAX, 1e30, -1e30,
 """Values that must never reach the loop's state (1e6 and 1e-45 only where they are out of range)."""
 
 _PRINTABLE = "".join(chr(c) for c in range(32, 127))
-_PARAM_NAMES = ("MPC_THR_HOVER", "MOT_THST_HOVER", "GUID_OPTIONS", "COM_OF_LOSS_T", "SYSID_THISMAV", "X")
+PARAM_NAMES = ("MPC_THR_HOVER", "MOT_THST_HOVER", "GUID_OPTIONS", "COM_OF_LOSS_T", "SYSID_THISMAV", "X")
 
 
 def f32(v: float) -> float:
@@ -73,11 +74,11 @@ def random_f32(rng: random.Random) -> float:
     return struct.unpack("<f", rng.getrandbits(32).to_bytes(4, "little"))[0]
 
 
-def _hostile(rng: random.Random) -> float:
+def hostile_value(rng: random.Random) -> float:
     return rng.choice(HOSTILE_FLOATS) if rng.random() < 0.7 else random_f32(rng)
 
 
-def _unit_q(rng: random.Random) -> tuple[float, float, float, float]:
+def random_unit_q(rng: random.Random) -> tuple[float, float, float, float]:
     while True:
         q = [rng.gauss(0.0, 1.0) for _ in range(4)]
         n = math.sqrt(sum(v * v for v in q))
@@ -100,7 +101,7 @@ def valid_telemetry(rng: random.Random, our_system: int = 1, our_component: int 
         return M.MAVLink_attitude_message(t, rng.uniform(-math.pi, math.pi), rng.uniform(-1.5, 1.5),
                                           rng.uniform(-math.pi, math.pi), *(rng.uniform(-10, 10) for _ in range(3)))
     if k == 2:
-        return M.MAVLink_attitude_quaternion_message(t, *_unit_q(rng), *(rng.uniform(-10, 10) for _ in range(3)),
+        return M.MAVLink_attitude_quaternion_message(t, *random_unit_q(rng), *(rng.uniform(-10, 10) for _ in range(3)),
                                                      [0.0, 0.0, 0.0, 0.0])
     if k == 3:
         return M.MAVLink_local_position_ned_message(t, *(rng.uniform(-100, 100) for _ in range(3)),
@@ -116,7 +117,7 @@ def valid_telemetry(rng: random.Random, our_system: int = 1, our_component: int 
                                              rng.randrange(101), 0, rng.choice((0, our_system)),
                                              rng.choice((0, our_component)))
     if k == 7:
-        return M.MAVLink_param_value_message(rng.choice(_PARAM_NAMES).encode(), rng.uniform(-10, 10),
+        return M.MAVLink_param_value_message(rng.choice(PARAM_NAMES).encode(), rng.uniform(-10, 10),
                                              rng.choice((M.MAV_PARAM_TYPE_REAL32, M.MAV_PARAM_TYPE_INT32)),
                                              1000, rng.randrange(1000))
     if k == 8:
@@ -137,7 +138,7 @@ def hostile_telemetry(rng: random.Random) -> tuple[object, str]:
                 (1, -1))))
         return M.MAVLink_attitude_message(t, *vals), "invalid_values"
     if k == 3:  # ATTITUDE_QUATERNION: non-unit, zero, scaled or non-finite
-        q = list(_unit_q(rng))
+        q = list(random_unit_q(rng))
         how = rng.randrange(4)
         if how == 0:
             q = [0.0, 0.0, 0.0, 0.0]
@@ -167,7 +168,7 @@ def hostile_telemetry(rng: random.Random) -> tuple[object, str]:
             "rx_messages"
     if k == 7:
         name = bytes(rng.randrange(1, 256) for _ in range(rng.randrange(1, 17)))
-        return M.MAVLink_param_value_message(name, _hostile(rng), rng.randrange(256), rng.randrange(2**16),
+        return M.MAVLink_param_value_message(name, hostile_value(rng), rng.randrange(256), rng.randrange(2**16),
                                              rng.randrange(2**16)), "rx_messages"
     return M.MAVLink_named_value_int_message(t, rng.choice(tuple(n.encode() for n in LK_POSE_SEQ_NAMES)),
                                              rng.choice((-(2**31), 2**31 - 1, -1, 0))), "rx_messages"
@@ -470,124 +471,3 @@ def send_udp(sock: socket.socket, addr, inputs, *, burst: int = 64, settle: Call
     if settle is not None:
         settle(total)
     return n, total
-
-
-# ------------------------------------------------------------------------------------------------------ vehicle side
-VEHICLE_COMMANDS = (M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_DO_SET_MODE, M.MAV_CMD_NAV_LAND,
-                    M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAV_CMD_REQUEST_MESSAGE,
-                    M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 31000, 0, 65535)
-
-
-KNOWN_VEHICLE_CRASHES: dict[str, str] = {}
-"""Vehicle-side findings not fixed yet; ``avoid`` keeps them out of a corpus. Empty: the one found
-("huge_message_interval": SET_MESSAGE_INTERVAL above 2**31 - 1 us ended the vehicle loop) is fixed and tested."""
-
-
-def vehicle_message(rng: random.Random, vehicle: tuple[int, int] = (1, 1), *, wrong_target_p: float = 0.15,
-                    avoid: frozenset[str] = frozenset()):
-    """A message a vehicle receives, often with hostile values; (message, addressed_to_someone_else).
-
-    ``avoid``: names of ``KNOWN_VEHICLE_CRASHES`` whose trigger is left out (only that one value range)."""
-    tsys, tcomp = vehicle
-    wrong = rng.random() < wrong_target_p
-    ts = rng.choice([s for s in (2, 7, 200) if s != tsys]) if wrong else rng.choice((0, tsys))
-    tc = tcomp if wrong or rng.random() < 0.8 else 0
-
-    def val() -> float:
-        r = rng.random()
-        if r < 0.4:
-            return _hostile(rng)
-        if r < 0.5:
-            return float(rng.randrange(-3, 300))
-        return rng.uniform(-2, 2)
-
-    k = rng.randrange(8)
-    if k <= 1:
-        q = [val() for _ in range(4)] if rng.random() < 0.6 else list(_unit_q(rng))
-        mask = rng.choice((7, 128, 64, 32, 255, 0, rng.randrange(256)))
-        msg = M.MAVLink_set_attitude_target_message(rng.randrange(2**32), ts, tc, mask, q, val(), val(), val(),
-                                                    val())
-    elif k <= 4:
-        command = rng.choice(VEHICLE_COMMANDS)
-        params = [val() for _ in range(7)]
-        if command == M.MAV_CMD_SET_MESSAGE_INTERVAL and "huge_message_interval" in avoid:
-            params[1] = rng.choice((math.nan, math.inf, -math.inf, -1.0, 0.0, 1.0, 1e4, 1e6, 2.0e9))
-        if k <= 3:
-            msg = M.MAVLink_command_long_message(ts, tc, command, rng.randrange(256), *params)
-        else:
-            msg = M.MAVLink_command_int_message(ts, tc, rng.randrange(256), command, 0, 0, *params[:4],
-                                                rng.randrange(-(2**31), 2**31), rng.randrange(-(2**31), 2**31),
-                                                params[6])
-    elif k == 5:
-        msg = M.MAVLink_set_mode_message(ts, rng.randrange(256), rng.getrandbits(32))
-    elif k == 6:
-        name = (rng.choice(_PARAM_NAMES).encode() if rng.random() < 0.5
-                else bytes(rng.randrange(1, 256) for _ in range(rng.randrange(1, 17))))
-        j = rng.randrange(3)
-        if j == 0:
-            msg = M.MAVLink_param_set_message(ts, tc, name, val(), rng.randrange(256))
-        elif j == 1:
-            msg = M.MAVLink_param_request_read_message(ts, tc, name, rng.choice((-1, 0, 5, 32767, -32768)))
-        else:
-            msg = M.MAVLink_param_request_list_message(ts, tc)
-    else:
-        msg = M.MAVLink_timesync_message(rng.choice((0, rng.randrange(2**62))), rng.randrange(-(2**62), 2**62))
-        wrong = False  # TIMESYNC has no target in this dialect's v1 fields
-    return msg, wrong
-
-
-def vehicle_corpus(seed: int, n: int, *, vehicle: tuple[int, int] = (1, 1), sender: tuple[int, int] = (255, 190),
-                   frames_p: float = 0.5, avoid: frozenset[str] = frozenset()) -> Iterator[FuzzInput]:
-    """Datagrams for a vehicle: half hostile-valued well-formed frames (``expect`` = "wrong_target" when addressed
-    to another system), the rest truncated, bit-flipped and random bytes."""
-    rng = random.Random(seed)
-    packer = Packer()
-    for _ in range(n):
-        msg, wrong = vehicle_message(rng, vehicle, avoid=avoid)
-        frame = packer.pack(msg, *sender, rng)
-        r = rng.random()
-        if r < frames_p:
-            yield FuzzInput("hostile", frame, "wrong_target" if wrong else None)
-        elif r < frames_p + 0.2:
-            yield FuzzInput("truncated", truncate(frame, rng), None)
-        elif r < frames_p + 0.35:
-            yield FuzzInput("bitflip", bitflip(frame, rng), None)
-        else:
-            yield FuzzInput("random", random_bytes(rng), None)
-
-
-# ------------------------------------------------------------------------------------------------------ mocap payloads
-_POSE = struct.Struct("<BBHIqq3d4d")
-_Q0 = (math.cos(0.1), 0.0, math.sin(0.1), 0.0)
-
-
-def _pose(seq: int, t: int, version: int = 1, flags: int = 1, pos=(1.0, 2.0, -3.0), q=_Q0) -> bytes:
-    return _POSE.pack(version, flags, 0, seq % (1 << 32), t, t, *pos, *q)
-
-
-def mocap_payloads(seed: int, n: int) -> list[bytes]:
-    """A seeded stream of native pose payloads for ``offboard.mocap_input``: valid poses with seq and capture time
-    that mostly advance (sometimes repeat or go back), wrong sizes, NaN/inf fields, wrong versions, non-unit
-    quaternions and untracked frames."""
-    rng = random.Random(seed)
-    out, seq, t = [], 0, 0
-    for _ in range(n):
-        k = rng.random()
-        seq += rng.choice((1, 1, 1, 0, -1, 2))
-        t += rng.choice((1000, 1000, 0, -5000, 2000))
-        if k < 0.4:
-            out.append(_pose(seq, t, pos=tuple(rng.uniform(-5, 5) for _ in range(3))))
-        elif k < 0.55:
-            out.append(bytes(rng.getrandbits(8) for _ in range(rng.choice((0, 1, 79, 80, 81, 200)))))
-        elif k < 0.7:
-            fields = list(_POSE.unpack(_pose(seq, t)))
-            fields[rng.randrange(6, 13)] = rng.choice((math.nan, math.inf, -math.inf))
-            out.append(_POSE.pack(*fields))
-        elif k < 0.8:
-            out.append(_pose(seq, t, version=rng.randrange(2, 256)))
-        elif k < 0.9:
-            s = rng.choice((0.0, 0.5, 1.5, 1e10))
-            out.append(_pose(seq, t, q=tuple(v * s for v in _Q0)))
-        else:
-            out.append(_pose(seq, t, flags=0, pos=(0.0, 0.0, 0.0), q=(1.0, 0.0, 0.0, 0.0)))
-    return out

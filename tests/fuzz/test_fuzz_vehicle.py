@@ -20,7 +20,8 @@ from sim_bridge.config import VehicleConfig
 from sim_bridge.setpoints import decode_attitude_target
 from sim_bridge.vehicle_main import VehicleServer
 from tests.conftest import free_tcp_port
-from tools.fuzz import KNOWN_VEHICLE_CRASHES, send_udp, vehicle_corpus
+from tools.fuzz import send_udp
+from tools.fuzz_vehicle import KNOWN_VEHICLE_CRASHES, vehicle_corpus
 
 SEED = 6
 N = 4000

@@ -21,15 +21,9 @@ import math
 import socket
 import time
 
-from tools.fuzz import (
-    KNOWN_VEHICLE_CRASHES,
-    REPORT_COUNTERS,
-    fuzz_link,
-    link_corpus,
-    mocap_payloads,
-    send_udp,
-    vehicle_corpus,
-)
+from tools.fuzz import REPORT_COUNTERS, fuzz_link, link_corpus, send_udp
+from tools.fuzz_mocap import mocap_payloads
+from tools.fuzz_vehicle import KNOWN_VEHICLE_CRASHES, vehicle_corpus
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
