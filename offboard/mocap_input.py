@@ -88,7 +88,14 @@ class MocapInput:
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         t_receive = self._clock_ns()
-        payload = sample.payload.to_bytes()
+        self.ingest(sample.payload.to_bytes(), t_receive)
+
+    def ingest(self, payload: bytes, t_receive_ns: int | None = None) -> None:
+        """One payload as the subscriber receives it, stamped ``t_receive_ns`` (default: ``clock_ns()`` now).
+
+        The Zenoh callback calls this on the Zenoh thread; a fuzzer or a test feeds payloads here directly, without
+        a publisher, and sees exactly what a sample off the wire would do (``received``, ``rejects``, the slot)."""
+        t_receive = self._clock_ns() if t_receive_ns is None else t_receive_ns
         reject: tuple[str, str] | None = None
         with self._cond:
             if self._closed:

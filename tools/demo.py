@@ -129,7 +129,7 @@ def fly_demo(controller: str, *, autopilot: str = "px4", params: str = "sim", lo
         settings = merge(vehicle_settings(autopilot, udp_port=udp_port, local_port=local_port,
                                           zenoh_listen=endpoint, lockstep=lockstep, body=cfg.body), vehicle_overrides)
         with vehicle_process(to_toml(settings), Path(tmp)) as proc:
-            _wait_listening(proc, Path(tmp) / "vehicle.log")
+            wait_listening(proc, Path(tmp) / "vehicle.log")
             t0 = time.perf_counter()
             result = fly_run(cfg, mission=mission, log_path=log_path, max_duration_s=max_duration_s,
                              on_status=on_status)
@@ -142,7 +142,7 @@ def fly_demo(controller: str, *, autopilot: str = "px4", params: str = "sim", lo
     return result, summary
 
 
-def _wait_listening(proc: subprocess.Popen, log_path: Path) -> None:
+def wait_listening(proc: subprocess.Popen, log_path: Path) -> None:
     # The loop's inputs wait on their own; this only turns a vehicle that died at start (bad config) into a clear
     # error with the vehicle's own message.
     deadline = time.monotonic() + 0.5

@@ -102,7 +102,7 @@ def _udp_flight(cfg, settings, fault, mission, log_path, max_duration_s, ports):
     """The socket flight: ``pvtol vehicle`` in a subprocess, the loop here (result, wall, vehicle log, relay)."""
     from offboard.fly import run as fly_run
     from sim_bridge.udp_relay import LossyRelay
-    from tools.demo import _wait_listening, merge, to_toml, vehicle_process
+    from tools.demo import merge, to_toml, vehicle_process, wait_listening
 
     with contextlib.ExitStack() as stack:
         relay = None
@@ -112,7 +112,7 @@ def _udp_flight(cfg, settings, fault, mission, log_path, max_duration_s, ports):
             settings = merge(settings, {"mavlink": {"connstr": f"udpout:127.0.0.1:{relay.listen_port}"}})
         tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pvtol-faults-")))
         proc = stack.enter_context(vehicle_process(to_toml(settings), tmp))
-        _wait_listening(proc, tmp / "vehicle.log")
+        wait_listening(proc, tmp / "vehicle.log")
         _wait_first_datagram(proc, ports.offboard_udp)
         t0 = time.perf_counter()
         result = fly_run(cfg, mission=mission, log_path=log_path, max_duration_s=max_duration_s)

@@ -163,7 +163,7 @@ def test_heartbeat_lost_lands(tmp_path):
     rest of the telemetry keeps flowing): heartbeat_lost after 1.5 s, and the autopilot is asked to LAND."""
     from offboard.fly import run as fly_run
     from sim_bridge.udp_relay import LossyRelay
-    from tools.demo import _wait_listening, fly_config
+    from tools.demo import fly_config, wait_listening
 
     off_port, local_port = free_udp_port(), free_udp_port()
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -174,7 +174,7 @@ def test_heartbeat_lost_lands(tmp_path):
         settings = vehicle_settings("px4", udp_port=relay.listen_port, local_port=local_port, zenoh_listen=endpoint,
                                     lockstep=False, body=cfg.body)
         with vehicle_process(to_toml(settings), tmp_path) as proc:
-            _wait_listening(proc, tmp_path / "vehicle.log")
+            wait_listening(proc, tmp_path / "vehicle.log")
 
             def on_status(s: dict) -> None:
                 if s["state"] == "mission" and s["t"] > blocked.setdefault("t_mission", s["t"]) + 2.0 \

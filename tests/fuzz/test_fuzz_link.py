@@ -1,7 +1,7 @@
 """Fuzzing the offboard MAVLink link (issue 6, item 3a): junk, damaged frames and hostile values never crash it,
 never hang it, every reject is counted, and the snapshot the loop reads stays sane.
 
-The bulk run feeds the link's own datagram handler (``MavlinkLink._ingest``, what its reader thread calls for each
+The bulk run feeds the link's own datagram handler (``link.reader.ingest``, what its reader thread calls for each
 datagram) in-process; the real-socket run sends the same kind of corpus over UDP to a listening link and checks it
 counts exactly what the in-process run counts (the parser restarts at every datagram, so the outcome of a datagram
 does not depend on timing).

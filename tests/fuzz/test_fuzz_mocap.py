@@ -4,8 +4,9 @@ A real Zenoh publisher session and a real subscriber session (peer mode, loopbac
 ``MocapInput`` on the subscriber. A scripted stream checks every reject reason with exact counts (wrong size and
 version, NaN/inf in every field, non-unit quaternions, duplicates, time going backwards, the u32 seq wrap, a
 publisher restart); a seeded bulk stream checks the accounting over the wire; hypothesis feeds arbitrary payloads
-to the input's own sample handler (native and ROS 2 CDR formats). Whatever arrives, the slot the loop reads only
-ever holds a finite, tracked pose with a unit quaternion, and each payload is accepted or rejected with one reason.
+to the input's ingest entry, what its Zenoh callback calls (native and ROS 2 CDR formats). Whatever arrives, the
+slot the loop reads only ever holds a finite, tracked pose with a unit quaternion, and each payload is accepted or
+rejected with one reason.
 """
 
 from __future__ import annotations
@@ -13,7 +14,6 @@ from __future__ import annotations
 import math
 import struct
 import time
-from types import SimpleNamespace
 
 import pytest
 import zenoh
@@ -25,7 +25,7 @@ from interfaces.pose_wire import SEQ_MODULUS, PoseSample, encode_pose, pose_key
 from interfaces.zenoh_session import open_session, wait_for_subscribers
 from offboard.mocap_input import MocapInput
 from tests.conftest import free_tcp_port
-from tools.fuzz import mocap_payloads
+from tools.fuzz_mocap import mocap_payloads
 
 _STRUCT = struct.Struct("<BBHIqq3d4d")
 Q = (math.cos(0.1), 0.0, math.sin(0.1), 0.0)
@@ -143,10 +143,6 @@ HYP = settings(max_examples=400, deadline=None, derandomize=True,
                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 
-def fake_sample(payload: bytes):
-    return SimpleNamespace(payload=SimpleNamespace(to_bytes=lambda: payload))
-
-
 @pytest.fixture(scope="module")
 def session():
     with open_session(listen=[f"tcp/127.0.0.1:{free_tcp_port()}"]) as s:
@@ -155,7 +151,7 @@ def session():
 
 def step(mocap: MocapInput, payload: bytes) -> None:
     before = (mocap.received, mocap.accepted, sum(mocap.rejects.values()))
-    mocap._on_sample(fake_sample(payload))
+    mocap.ingest(payload)
     received, accepted, rejected = mocap.received, mocap.accepted, sum(mocap.rejects.values())
     assert received == before[0] + 1
     assert (accepted - before[1]) + (rejected - before[2]) == 1  # exactly one outcome per payload

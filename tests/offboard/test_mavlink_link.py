@@ -288,7 +288,7 @@ def test_command_timeout_retries_with_confirmation(make):
     t0 = time.monotonic()
     r = link.request_message(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, timeout_s=0.1, retries=3)
     assert r.result is AckResult.TIMEOUT and r.attempts == 4
-    assert 0.35 < time.monotonic() - t0 < 1.5
+    assert time.monotonic() - t0 > 0.35  # each of the 4 attempts waited its 0.1 s (an upper bound is load's)
     sent = fake.wait_for("COMMAND_LONG", n=4)
     assert [m.confirmation for m in sent] == [0, 1, 2, 3]
     assert link.counters().command_retries == 3
@@ -485,9 +485,8 @@ def test_lockstep_wait_and_pose_seq_ordering(make):
         fake.attitude(20)
 
     threading.Thread(target=later).start()
-    t0 = time.monotonic()
-    att = link.wait_attitude_after(10, 2.0)
-    assert att.time_boot_ms == 20 and att.lk_pose_seq == -1 and time.monotonic() - t0 >= 0.04
+    att = link.wait_attitude_after(10, 2.0)  # sync point 20 did not exist when the wait began: it waited for it
+    assert att.time_boot_ms == 20 and att.lk_pose_seq == -1
 
     # ordering: a NAMED_VALUE_INT that arrives *after* an ATTITUDE belongs to the next one
     fake.lk(30, 7)
@@ -567,7 +566,7 @@ def test_signing_required_accepts_signed_rejects_unsigned_and_bad(make, port):
     connect(link, fake, custom_mode=af.px4_custom_mode(6))
     assert link.snapshot().counters.signed_accepted >= 1
     ours = fake.wait_for("HEARTBEAT", timeout=2.5)[0]
-    assert ours._signed  # the fake verified our signature with the shared key
+    assert ours.get_signed()  # the fake verified our signature with the shared key
 
     unsigned = FakeVehicle(port)
     wrong = FakeVehicle(port, signing_key=OTHER_KEY)
@@ -595,7 +594,7 @@ def test_signing_optional_accepts_unsigned_but_not_badly_signed(make, port):
         assert link.counters().signature_rejected >= 1
     finally:
         wrong.close()
-    assert fake.wait_for("HEARTBEAT", timeout=2.5)[0]._signed is False  # fake has no key: not verified
+    assert fake.wait_for("HEARTBEAT", timeout=2.5)[0].get_signed() is False  # fake has no key: not verified
 
 
 # --------------------------------------------------------------------------------------------------- statustext

@@ -146,8 +146,8 @@ def test_signed_exchange_both_ways(signed):
     link.send_setpoint(AttitudeSetpoint.attitude_thrust((1.0, 0.0, 0.0, 0.0), 0.4), time_boot_ms=1234)
     assert link.command_long(M.MAV_CMD_REQUEST_MESSAGE, (148.0,), timeout_s=1.0).ok  # the peer's ACK is signed too
     sp = peer.wait_for("SET_ATTITUDE_TARGET")[0]
-    assert sp._signed and abs(sp.thrust - 0.4) < 1e-6
-    assert all(m._signed for m in peer.wait_for("HEARTBEAT"))
+    assert sp.get_signed() and abs(sp.thrust - 0.4) < 1e-6
+    assert all(m.get_signed() for m in peer.wait_for("HEARTBEAT"))
     c = link.counters()
     assert c.signed_accepted >= 3 and c.signature_rejected == 0 and c.rx_messages == c.signed_accepted
 

@@ -4,7 +4,6 @@ between poses and after the stream stops, the measured dt, and the ``[loop]`` co
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import replace
 
 import pytest
@@ -28,14 +27,13 @@ def test_a_new_pose_starts_a_tick_before_the_timer(sessions):  # noqa: F811
         threading.Timer(0.05, lambda: pub.put(encode_pose(sample(0)))).start()
         tick = ticker.next()
         assert ticker.pose_ticks == 1 and ticker.timer_ticks == 1  # the first tick, then the pose's
-        assert 0.03 < tick.t - first.t < 0.4
+        assert tick.t - first.t > 0.03  # the pose came 50 ms later (the counters say it, not the timer, started it)
         assert tick.dt == pytest.approx(tick.t - first.t) and tick.late_s == 0.0  # the measured dt
         # A pose that came while the loop was busy starts the next tick at once.
         pub.put(encode_pose(sample(1)))
         assert inp.wait_for_seq(1, 2.0)
-        t0 = time.monotonic()
         ticker.next()
-        assert ticker.pose_ticks == 2 and time.monotonic() - t0 < 0.25
+        assert ticker.pose_ticks == 2 and ticker.timer_ticks == 1  # the pose's, not the 0.5 s timer's
         pub.undeclare()
 
 

@@ -142,13 +142,14 @@ class LockstepDriver:
     recorded in ``client.seen``; ``trace`` keeps (T_ms, LPN z, ATTITUDE pitch) per tick.
     """
 
-    def __init__(self, client: Client, rate_hz: float = 250.0) -> None:
+    def __init__(self, client: Client, rate_hz: float = 250.0, *, request_rate: bool = True) -> None:
+        """``request_rate=False``: never ask for ATTITUDE at ``rate_hz`` (the vehicle must send it anyway)."""
         self.client = client
         self.rate_hz = rate_hz
         self.T_ms = -1
         self.trace: list[tuple[int, float, float, float]] = []
         self.lk_seq: int | None = None
-        self._rate_set = False
+        self._rate_set = not request_rate
 
     def step(self, tick, timeout: float = 3.0) -> int:
         """Wait for the next sync point, run ``tick``, answer; returns T_ms."""

@@ -89,8 +89,9 @@ def test_attitude_with_rates_dead_reckons_the_stored_setpoint():
     _run(v, 1.0, _att(0.1, 0.367 / math.cos(0.1)))
     v.autopilot.on_setpoint(v.t, _att(0.1, 0.367, rate=0.2))
     _run(v, 0.5)  # no new setpoint (GUID_TIMEOUT is 3 s)
-    assert v.autopilot._ap_desired == pytest.approx(0.2, abs=0.005)
     assert v.airframe.th == pytest.approx(0.2, abs=0.02)
+    _run(v, 0.5)  # still none: the stored setpoint keeps advancing at 0.2 rad/s and the attitude follows it
+    assert v.airframe.th == pytest.approx(0.3, abs=0.01)
     # type_mask 7 (rates ignored): no feed-forward, the attitude stays
     w = _sim()
     _run(w, 1.0, _att(0.1, 0.367 / math.cos(0.1)))

@@ -198,6 +198,7 @@ def test_lockstep_reboot_goes_silent_falls_and_boots_disarmed_with_a_new_clock()
 
 
 # -- reboot over MAVLink, real time ---------------------------------------------------------------------------------
+@pytest.mark.realtime  # the silence is measured on the wall clock
 def test_real_time_reboot_is_silent_on_the_wall_clock_then_time_boot_ms_restarts():
     cfg, port = vehicle_config("px4", lockstep=False, sim={"reboot_at_s": 0.4, "reboot_duration_s": 0.5})
     c = Client(port)

@@ -37,11 +37,13 @@ def test_param_pck_decodes_with_mavproxy_to_every_value_type_and_default():
     assert defaults["GUID_OPTIONS"] == 0 and defaults["MOT_THST_HOVER"] == pytest.approx(0.39)
 
 
+_GCS = M.MAVLink(None, srcSystem=255, srcComponent=190)
+
+
 def _request(enc, seq, session, opcode, size=0, offset=0, data=b""):
     body = HDR.pack(seq, session, opcode, size or len(data), 0, 0, 0, offset) + data
-    m = enc.file_transfer_protocol_encode(0, 1, 1, list(body.ljust(251, b"\0")))
-    m._header = type("H", (), {"srcSystem": 255, "srcComponent": 190})()
-    return m
+    m = _GCS.file_transfer_protocol_encode(0, 1, 1, list(body.ljust(251, b"\0")))
+    return _GCS.decode(bytearray(m.pack(_GCS)))  # as the vehicle receives it: from the ground station 255/190
 
 
 def _parse(reply):

@@ -10,8 +10,8 @@ import pytest
 from offboard.mocap_input import MocapInput
 from sim_bridge.config import MocapConfig
 from tests.conftest import free_tcp_port, free_udp_port
-from tests.tools.natnet_fixtures import BridgeThread, session_to
 from tests.sim_bridge.helpers import start_vehicle, vehicle_config
+from tests.tools.natnet_fixtures import BridgeThread, session_to
 from tools.mocap_bridge.config import BodySpec, MocapBridgeConfig
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from sim_bridge.config import VehicleConfig
 from sim_bridge.params import ParamTable
-from sim_bridge.streams import ALWAYS_ON_HZ, PX4_ONBOARD_HZ, _ap_group_hz, boot_rates_hz
+from sim_bridge.streams import ALWAYS_ON_HZ, PX4_ONBOARD_HZ, boot_rates_hz
 from tests.sim_bridge.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 ID = {
@@ -85,14 +85,21 @@ def test_boot_rates_follow_each_autopilot():
 
 
 def test_ardupilot_group_interval_arithmetic():
-    """GCS_Common.cpp ``get_interval_for_stream`` (1000 / rate ms; 0 off) and ``cap_message_interval``."""
-    assert _ap_group_hz(0) == 0.0
-    assert _ap_group_hz(10) == 10.0
-    assert _ap_group_hz(3) == pytest.approx(1000.0 / 333)
-    assert _ap_group_hz(400) == pytest.approx(1000.0 / 3)
-    assert _ap_group_hz(1001) == 0.0  # 1000 // 1001 = 0 ms: the message is removed
+    """GCS_Common.cpp ``get_interval_for_stream`` (1000 / rate ms; 0 off) and ``cap_message_interval``: the
+    ATTITUDE rate at boot for a MAV1_EXTRA1 (its group) rate parameter."""
+
+    def attitude_hz(rate: int) -> float:
+        cfg = VehicleConfig(autopilot="ardupilot", params=(("MAV1_EXTRA1", rate),))
+        return boot_rates_hz(cfg, _params(cfg), lockstep=False)["attitude_hz"]
+
+    assert attitude_hz(0) == 0.0
+    assert attitude_hz(10) == 10.0
+    assert attitude_hz(3) == pytest.approx(1000.0 / 333)
+    assert attitude_hz(400) == pytest.approx(1000.0 / 3)
+    assert attitude_hz(1001) == 0.0  # 1000 // 1001 = 0 ms: the message is removed
 
 
+@pytest.mark.realtime  # counts messages per wall-clock second: a loaded machine starves the vehicle
 def test_ardupilot_sends_only_heartbeat_until_asked(realtime):
     """ArduCopter with MAV1_* = 0 (GCS_MAVLink_Parameters.cpp): nothing but HEARTBEAT unasked.
     SET_MESSAGE_INTERVAL (GCS_Common.cpp ``GCS_MAVLINK::set_message_interval``) starts any stream, including
@@ -130,6 +137,7 @@ def test_ardupilot_sends_only_heartbeat_until_asked(realtime):
     assert iv.interval_us == 50_000  # 1000 // 20 = 50 ms
 
 
+@pytest.mark.realtime  # message rates on the wall clock
 def test_ardupilot_message_interval_limits(realtime):
     """GCS_Common.cpp ``GCS_MAVLINK::set_message_interval``: below -1 DENIED; whole milliseconds; faster than the
     400 Hz loop serves (``cap_message_interval``) DENIED with "Requested rate ... too fast"."""
@@ -144,6 +152,7 @@ def test_ardupilot_message_interval_limits(realtime):
 
 
 @pytest.mark.realtime  # stream rates counted on the wall clock
+@pytest.mark.realtime  # message rates on the wall clock
 def test_px4_onboard_link_streams_and_ignores_request_data_stream(realtime):
     """PX4 mavlink_main.cpp ``configure_streams_to_default`` for MAVLINK_MODE_ONBOARD: ATTITUDE 100,
     ATTITUDE_QUATERNION 50, HIGHRES_IMU 50, LOCAL_POSITION_NED 30, ATTITUDE_TARGET 10, EXTENDED_SYS_STATE 5,
@@ -168,8 +177,7 @@ def test_ardupilot_lockstep_sync_runs_without_a_request_and_cannot_be_stopped():
     c = Client(port, "ardupilot")
     v = start_vehicle(cfg)
     try:
-        drv = LockstepDriver(c, rate_hz=100)
-        drv._rate_set = True  # do not ask for ATTITUDE: it must come anyway
+        drv = LockstepDriver(c, rate_hz=100, request_rate=False)  # do not ask for ATTITUDE: it must come anyway
         drv.run_until(0.5, lambda t: None)
         assert c.seen.lpn is None and c.seen.ext is None
         assert c.set_interval(ID["ATTITUDE"], 0) == M.MAV_RESULT_DENIED  # -1: off is refused in lockstep

@@ -97,9 +97,9 @@ def test_relay_mavlink_seq_byte_does_not_change_the_decision():
     r1 = LossyRelay(0, ("127.0.0.1", 9), seed=3)
     r2 = LossyRelay(0, ("127.0.0.1", 9), seed=3)
     try:
-        first = r1.fates._rng("down", frame).random()
-        assert first == r2.fates._rng("down", other).random()
-        assert r1.fates._rng("down", frame).random() != first  # a re-send (next occurrence) gets a fresh draw
+        first = r1.fates.decide("down", frame)  # (copies, may reorder, jitter draw): the jitter shows the draw
+        assert first == r2.fates.decide("down", other)
+        assert r1.fates.decide("down", frame) != first  # a re-send (next occurrence) gets a fresh draw
     finally:
         r1.close()
         r2.close()

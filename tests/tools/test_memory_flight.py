@@ -47,7 +47,7 @@ def test_closed_end_receives_nothing_and_transport_learns_the_vehicle():
     t = MemoryTransport(pipe.offboard)
     with pytest.raises(Exception, match="no vehicle address"):
         t.write(b"x")  # as udpin before the first vehicle frame
-    t.peer = pipe.offboard.peer_address  # what MavlinkLink._ingest does on a target frame
+    t.peer = pipe.offboard.peer_address  # what the link's reader.ingest does on a target frame
     t.write(b"x")
     assert pipe.vehicle.recv() == b"x"
     t.close()

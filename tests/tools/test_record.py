@@ -230,10 +230,8 @@ def test_slow_disk_drops_in_the_queue_never_block_the_callback(tmp_path, zenoh_e
             stats=record(cfg, stop_event=stop, progress=lambda s: live.update(s=s))))
         th.start()
         _wait_matching(pub)
-        t0 = time.monotonic()
         for s in samples:
             pub.put(encode_pose(s))  # as fast as Zenoh takes them: the callback must keep up
-        put_s = time.monotonic() - t0
         deadline = time.monotonic() + 20
         while live.get("s") is None or live["s"].samples + live["s"].queue_drops < n:
             assert time.monotonic() < deadline
@@ -252,7 +250,8 @@ def test_slow_disk_drops_in_the_queue_never_block_the_callback(tmp_path, zenoh_e
         th.join(10)
     stats = result["stats"]
     assert stats.queue_drops > 0 and stats.samples + stats.queue_drops == n
-    assert put_s < 0.001 * (n - 3)  # the publisher was never held back by the 1 ms/sample disk
+    # The callback was never held back by the 1 ms/sample disk: it dropped samples rather than wait (queue_drops
+    # above), which a blocking callback never does. (How fast the callback runs is `pvtol bench`'s business.)
     b = stats.bodies["rb1"]
     assert b.queue_drops == stats.queue_drops
     assert b.seq_drops == len(GAP)  # exactly the publisher's gap, our own drops told apart

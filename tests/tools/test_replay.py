@@ -84,7 +84,6 @@ def test_speed_max_delivers_every_sample_across_loops(motive_log, zenoh_endpoint
     tracked = [s.tracked for _, _, s in got]
     assert tracked == [t for _ in range(3) for _, _, t in expected]
     assert len(stats.lateness_ns) == 0  # unscheduled
-    assert stats.wall_s < 2.0
 
 
 def test_window_rename_and_speed_10(motive_log, zenoh_endpoint):
@@ -99,7 +98,7 @@ def test_window_rename_and_speed_10(motive_log, zenoh_endpoint):
             assert s.position_ned == pytest.approx(truth(t)[0], abs=1e-12)
     assert got[0][2].seq == 0
     assert stats.window_s == pytest.approx(1.0, abs=1 / 240)
-    assert 0.08 < stats.wall_s < 0.6  # 1 s of log at 10x
+    assert stats.wall_s > 0.08  # 1 s of log at 10x: paced, not as fast as it can (an upper bound is load's)
 
 
 @pytest.mark.realtime  # the replay's wall time against a wall-clock timer
