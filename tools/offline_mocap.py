@@ -30,20 +30,35 @@ from tools.offline_engine import (
 )
 
 
+def _window_and_body(path: Path, messages: list, window: tuple[float | None, float | None],
+                     body: str | None) -> tuple[list[MocapRecord], str]:
+    """The log's pose records in the time window, and the body to fly (``body``, or the log's only one)."""
+    records = [msg for _, msg, _ in messages if isinstance(msg, MocapRecord)]
+    if not records:
+        raise ValueError(f"{path}: neither a flight log (no /pvtol/tick messages) nor a mocap log with poses")
+    records = _in_window(records, *window)
+    return records, _choose_body(path, records, body)
+
+
+def _body_records(path: Path, records: list[MocapRecord], body: str) -> tuple[list[MocapRecord], list[MocapRecord]]:
+    """``body``'s records in capture order, and the tracked ones among them (at least one)."""
+    recs = sorted((r for r in records if r.body == body), key=lambda r: r.t_capture_ns)
+    tracked = [r for r in recs if r.tracked]
+    if not tracked:
+        raise ValueError(f"{path}: body {body!r} has no tracked pose")
+    return recs, tracked
+
+
 def replay_mocap(path: Path, messages: list, truncated: bool, controller: str, params: str | None,
                   out_path: Callable[[str], Path],
                   write: bool, keep_records: bool, mission, mission_start_s: float, body: str | None,
                   rate_hz: float | None, hover_thrust: float | None, window: tuple[float | None, float | None],
                   poses: PoseSource) -> OfflineResult:
-    records = [msg for _, msg, _ in messages if isinstance(msg, MocapRecord)]
-    if not records:
-        raise ValueError(f"{path}: neither a flight log (no /pvtol/tick messages) nor a mocap log with poses")
-    records = _in_window(records, *window)
-    body = _choose_body(path, records, body)
+    records, body = _window_and_body(path, messages, window, body)
     if not (math.isfinite(mission_start_s) and mission_start_s >= 0):
         raise ValueError(f"mission_start_s must be >= 0, got {mission_start_s!r}")
     mission_obj = load_mission("paper" if mission is None else mission) if mission is None or isinstance(
-        mission, str | Path) else mission
+        mission, str | Path) else mission  # a name, a file or a Mission
     hover = DEFAULT_HOVER_THRUST if hover_thrust is None else float(hover_thrust)
     cfg = _mocap_config(body, rate_hz, hover, controller, params)
     ctl = OfflineController(cfg, hover)
@@ -51,10 +66,7 @@ def replay_mocap(path: Path, messages: list, truncated: bool, controller: str, p
     result = OfflineResult(path, None, "mocap", cfg.controller, cfg.params, None, None, truncated=truncated)
     if truncated:
         result.warnings.append("the log is truncated (the recorder crashed or was killed): replayed what it holds")
-    recs = sorted((r for r in records if r.body == body), key=lambda r: r.t_capture_ns)
-    tracked = [r for r in recs if r.tracked]
-    if not tracked:
-        raise ValueError(f"{path}: body {body!r} has no tracked pose")
+    recs, tracked = _body_records(path, records, body)
     t0_ns = recs[0].t_capture_ns
     t_end = (recs[-1].t_capture_ns - t0_ns) * 1e-9
     period = cfg.period_s

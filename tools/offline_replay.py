@@ -302,6 +302,28 @@ def _feed_attitude(estimator: PlanarEstimator, msg: Mapping, seen: tuple) -> tup
     return att_ms, (att_ms, pitch)
 
 
+def _estimate_time(msg: dict, logged_est: dict | None, lockstep: bool) -> float | None:
+    """When the loop asked the estimator for its estimate at this tick: the tick's sim time in lockstep, else the
+    logged sample time plus its prediction horizon (None: the estimator's own newest sample)."""
+    if lockstep:
+        return float(msg["t"])
+    if logged_est is not None and logged_est.get("t_sample_s") is not None:
+        return float(logged_est["t_sample_s"]) + float(logged_est.get("predicted_s") or 0.0)
+    return None
+
+
+def _first_controller(path: Path, cfg: OffboardConfig, hover: float | None, prepared: dict,
+                      ground_z: float) -> OfflineController:
+    """The controller, made at the first law tick with what the log's events said so far."""
+    if hover is None:
+        raise ValueError(f"{path}: no hover thrust in the log (no 'prepared' event before the law ran, "
+                         "thrust.hover_thrust unset)")
+    ctl = OfflineController(cfg, hover, flavour=prepared.get("flavour", "px4"),
+                            angle_boost=bool(prepared.get("angle_boost", False)))
+    ctl.pipeline.ground_z = ground_z
+    return ctl
+
+
 def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: OffboardConfig, result: OfflineResult,
                   out: OfflineOutput, keep_records: bool, poses: PoseSource) -> None:
     """The replay proper: feed the estimator in file order, run the law in the logged law ticks."""
@@ -344,24 +366,14 @@ def _flight_ticks(path: Path, messages, logged_cfg: OffboardConfig, cfg: Offboar
         logged_est = msg.get("estimate")
         att_seen = _feed_attitude(estimator, msg, att_seen)
         st = msg.get("state")
-        if lockstep:
-            now = float(msg["t"])
-        elif logged_est is not None and logged_est.get("t_sample_s") is not None:
-            now = float(logged_est["t_sample_s"]) + float(logged_est.get("predicted_s") or 0.0)
-        else:
-            now = None
+        now = _estimate_time(msg, logged_est, lockstep)
         est = estimator.estimate(now) if estimator.ready else None
         entering = st if prev_state != st else None  # where the loop seeds the integrator
         prev_state = st
         if st not in _LAW_STATES or est is None:
             continue
         if ctl is None:
-            if hover is None:
-                raise ValueError(f"{path}: no hover thrust in the log (no 'prepared' event before the law ran, "
-                                 "thrust.hover_thrust unset)")
-            ctl = OfflineController(cfg, hover, flavour=prepared.get("flavour", "px4"),
-                                    angle_boost=bool(prepared.get("angle_boost", False)))
-            ctl.pipeline.ground_z = ground_z
+            ctl = _first_controller(path, cfg, hover, prepared, ground_z)
         if entering == FlightState.TAKEOFF.value or (entering == FlightState.MISSION.value
                                                        and logged_cfg.assist.assists_takeoff):
             ctl.engage(est)

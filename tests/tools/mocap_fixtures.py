@@ -46,6 +46,31 @@ def quat_close(a, b, tol: float) -> bool:
     return min(np.max(np.abs(a - b)), np.max(np.abs(a + b))) <= tol
 
 
+def _motive_header_rows(bodies: tuple[str, ...], rot_axes: list[str], extra_columns: bool) -> tuple[list[str], ...]:
+    """Motive's five header rows (Type, Name, ID, quantity, axis), one column per value, frame and time first."""
+    types, names, ids, quants, axes = ["", "Type"], ["", "Name"], ["", "ID"], ["", ""], ["Frame", "Time (Seconds)"]
+    for i, b in enumerate(bodies):
+        for a in rot_axes:
+            types.append("Rigid Body"), names.append(b), ids.append(str(i + 1)), quants.append("Rotation")
+            axes.append(a)
+        for a in "XYZ":
+            types.append("Rigid Body"), names.append(b), ids.append(str(i + 1)), quants.append("Position")
+            axes.append(a)
+        types.append("Rigid Body"), names.append(b), ids.append(str(i + 1)), quants.append("Mean Marker Error")
+        axes.append("")
+        if extra_columns:
+            for a in "XYZ":
+                types.append("Rigid Body Marker"), names.append(f"{b}:Marker1"), ids.append(f"{i + 1}-1")
+                quants.append("Position"), axes.append(a)
+            types.append("Rigid Body Marker"), names.append(f"{b}:Marker1"), ids.append(f"{i + 1}-1")
+            quants.append("Marker Quality"), axes.append("")
+    if extra_columns:
+        for a in "XYZ":
+            types.append("Marker"), names.append("Unlabeled 1000"), ids.append("0"), quants.append("Position")
+            axes.append(a)
+    return types, names, ids, quants, axes
+
+
 def write_motive_csv(
     path: Path,
     *,
@@ -69,26 +94,7 @@ def write_motive_csv(
     scale = {"Meters": 1.0, "Centimeters": 100.0, "Millimeters": 1000.0}[units]
     euler = rotation_type != "Quaternion"
     rot_axes = ["X", "Y", "Z"] if euler else ["X", "Y", "Z", "W"]
-    types, names, ids, quants, axes = ["", "Type"], ["", "Name"], ["", "ID"], ["", ""], ["Frame", "Time (Seconds)"]
-    for i, b in enumerate(bodies):
-        for a in rot_axes:
-            types.append("Rigid Body"), names.append(b), ids.append(str(i + 1)), quants.append("Rotation")
-            axes.append(a)
-        for a in "XYZ":
-            types.append("Rigid Body"), names.append(b), ids.append(str(i + 1)), quants.append("Position")
-            axes.append(a)
-        types.append("Rigid Body"), names.append(b), ids.append(str(i + 1)), quants.append("Mean Marker Error")
-        axes.append("")
-        if extra_columns:
-            for a in "XYZ":
-                types.append("Rigid Body Marker"), names.append(f"{b}:Marker1"), ids.append(f"{i + 1}-1")
-                quants.append("Position"), axes.append(a)
-            types.append("Rigid Body Marker"), names.append(f"{b}:Marker1"), ids.append(f"{i + 1}-1")
-            quants.append("Marker Quality"), axes.append("")
-    if extra_columns:
-        for a in "XYZ":
-            types.append("Marker"), names.append("Unlabeled 1000"), ids.append("0"), quants.append("Position")
-            axes.append(a)
+    types, names, ids, quants, axes = _motive_header_rows(bodies, rot_axes, extra_columns)
     meta = [
         "Format Version", "1.23", "Take Name", "Take 2024-05-14 03.24.18 PM", "Take Notes", "",
         "Capture Frame Rate", f"{rate_hz:.6f}", "Export Frame Rate", f"{rate_hz:.6f}",

@@ -19,15 +19,8 @@ from offboard.flight_log import read_flight_log
 from tools.cli import main
 from tools.importers import ImportConfig, import_file
 from tools.offline_replay import replay_offline
-from tools.replay_lockstep import (
-    LockstepConfig,
-    LockstepPoses,
-    LockstepPublisher,
-    LockstepTimeout,
-    ack_key,
-    run_lockstep,
-    sync_key,
-)
+from tools.replay_lockstep import LockstepPoses, LockstepPublisher, LockstepTimeout, ack_key, sync_key
+from tools.replay_lockstep_run import LockstepConfig, run_lockstep
 
 OCCLUDED = range(100, 112)
 

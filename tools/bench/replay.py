@@ -32,7 +32,7 @@ from pathlib import Path
 
 from tools.importers import ImportConfig, import_file
 from tools.replay import DEFAULT_SPIN_S, ReplayConfig, replay
-from tools.replay_lockstep import LockstepConfig, run_lockstep
+from tools.replay_lockstep_run import LockstepConfig, run_lockstep
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -266,6 +266,14 @@ def _bench_pingpong(n: int = 5000) -> dict:
     return {"round_trip_us": rt * 1e6}
 
 
+def _spawn_lockstep_vehicle(autopilot: str, port: int, zenoh_listen: str) -> subprocess.Popen:
+    """``pvtol vehicle --lockstep`` as its own process, sending to our UDP ``port``, its mocap on ``zenoh_listen``."""
+    argv = [sys.executable, "-m", "tools.cli", "vehicle", "--lockstep", "--autopilot", autopilot,
+            "--mavlink", f"udpout:127.0.0.1:{port}", "--udp-local-port", "0", "--zenoh-listen", zenoh_listen,
+            "--log-level", "warning"]
+    return subprocess.Popen(argv, cwd=REPO, stdout=subprocess.DEVNULL)
+
+
 def _lockstep_run(sim_s: float, rate_hz: float, autopilot: str, mocap_wait: bool) -> dict:
     from interfaces.mavlink import mavlink
     from interfaces.pose_wire import decode_pose, pose_key
@@ -275,27 +283,7 @@ def _lockstep_run(sim_s: float, rate_hz: float, autopilot: str, mocap_wait: bool
     zep = f"tcp/127.0.0.1:{_free_tcp_port()}"
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", port))
-    child = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "tools.cli",
-            "vehicle",
-            "--lockstep",
-            "--autopilot",
-            autopilot,
-            "--mavlink",
-            f"udpout:127.0.0.1:{port}",
-            "--udp-local-port",
-            "0",
-            "--zenoh-listen",
-            zep,
-            "--log-level",
-            "warning",
-        ],
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-    )
+    child = _spawn_lockstep_vehicle(autopilot, port, zep)
     session = sub = None
     latest = [-1]
     cond = threading.Condition()

@@ -3,7 +3,7 @@ with ``--offline``, run the estimator and a control law on the log instead, with
 ``--lockstep``, publish it on Zenoh to that same controller replay, one sync point per tick.
 
 Argument parsing only: the work is :func:`tools.replay.replay`, :func:`tools.offline_replay.replay_offline` and
-:func:`tools.replay_lockstep.run_lockstep`.
+:func:`tools.replay_lockstep_run.run_lockstep`.
 """
 
 from __future__ import annotations
@@ -144,7 +144,8 @@ def offline_handler(args: argparse.Namespace) -> int:
 
 
 def lockstep_handler(args: argparse.Namespace) -> int:
-    from tools.replay_lockstep import LockstepConfig, LockstepStopped, run_lockstep
+    from tools.replay_lockstep import LockstepStopped
+    from tools.replay_lockstep_run import LockstepConfig, run_lockstep
 
     if args.offline:
         raise ValueError("--lockstep and --offline exclude each other (--lockstep runs the offline replay as the "

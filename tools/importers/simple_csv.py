@@ -63,20 +63,7 @@ def read_simple_csv(path: str | Path, *, rename=(), start_time_ns: int | None = 
                 if not body_src:
                     raise err(line, c + 1, "empty body name")
             body = namer(body_src)
-            vals: dict[str, float | None] = {}
-            for name in COLUMNS:
-                c = index[name]
-                v = cells[c] if c < len(cells) else ""
-                if not v:
-                    vals[name] = None
-                    continue
-                try:
-                    x = float(v)
-                except ValueError:
-                    raise err(line, c + 1, f"{name} {v!r} is not a number") from None
-                if not math.isfinite(x):
-                    raise err(line, c + 1, f"{name} {v!r} is not finite")
-                vals[name] = x
+            vals = _row_values(cells, index, lambda col, msg, line=line: err(line, col, msg))
             if vals["t"] is None:
                 raise err(line, index["t"] + 1, "empty time")
             if abs(vals["t"]) > T_MAX_NS / 1e9:
@@ -109,6 +96,25 @@ def read_simple_csv(path: str | Path, *, rename=(), start_time_ns: int | None = 
                                r.tracked, r.position_ned, r.q_frd_ned) for r in records]
     return ImportedLog(records, {"csv_columns": ",".join(COLUMNS), "frame": "NED/FRD (as given)"},
                        dict(namer.mapping), where=lambda i: f"{path.name}: line {line_of[i]}")
+
+
+def _row_values(cells: list[str], index: dict[str, int], err) -> dict[str, float | None]:
+    """The row's ``COLUMNS`` as finite floats (None: a blank cell); ``err(column, message)`` makes the error."""
+    vals: dict[str, float | None] = {}
+    for name in COLUMNS:
+        c = index[name]
+        v = cells[c] if c < len(cells) else ""
+        if not v:
+            vals[name] = None
+            continue
+        try:
+            x = float(v)
+        except ValueError:
+            raise err(c + 1, f"{name} {v!r} is not a number") from None
+        if not math.isfinite(x):
+            raise err(c + 1, f"{name} {v!r} is not finite")
+        vals[name] = x
+    return vals
 
 
 def _is_number(s: str) -> bool:
