@@ -7,6 +7,7 @@ import socket
 import pytest
 from hypothesis import settings
 
+from interfaces.zenoh_session import open_session
 from tools.demo import DEMO_LOCKSTEP_TIMEOUT_S
 
 # Property tests check values, not time: Hypothesis's 200 ms per-example deadline is a timing assertion, and on a
@@ -49,3 +50,13 @@ def tcp_port() -> int:
 def zenoh_endpoint() -> str:
     """A fresh loopback TCP endpoint for a Zenoh peer to listen on."""
     return f"tcp/127.0.0.1:{free_tcp_port()}"
+
+
+@pytest.fixture
+def sessions(zenoh_endpoint):
+    """Two Zenoh peer sessions on one loopback endpoint: (publisher side, listening; subscriber side, connecting)."""
+    pub = open_session(listen=[zenoh_endpoint])
+    sub = open_session(connect=[zenoh_endpoint])
+    yield pub, sub
+    sub.close()
+    pub.close()

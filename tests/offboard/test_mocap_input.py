@@ -16,7 +16,7 @@ import zenoh
 from interfaces import ros2_cdr
 from interfaces.frames import quat_from_euler
 from interfaces.pose_wire import PoseSample, encode_pose, pose_key
-from interfaces.zenoh_session import open_session, wait_for_subscribers
+from interfaces.zenoh_session import wait_for_subscribers
 from offboard.mocap_input import MocapInput
 from sim_bridge.mocap_emulator import MocapEmulator
 
@@ -30,13 +30,6 @@ def sample(seq: int, t: int | None = None, tracked: bool = True, x: float = 0.0)
     return PoseSample(seq, t, t, True, (x, 1.0, -2.0), Q)
 
 
-@pytest.fixture
-def sessions(zenoh_endpoint):
-    pub = open_session(listen=[zenoh_endpoint])
-    sub = open_session(connect=[zenoh_endpoint])
-    yield pub, sub
-    sub.close()
-    pub.close()
 
 
 def _publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:

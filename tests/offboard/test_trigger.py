@@ -14,10 +14,10 @@ from offboard.config import OffboardConfig, config_from_dict
 from offboard.mocap_input import MocapInput
 from offboard.ticker import LockstepTicker, RealtimeTicker
 from offboard.trigger import PoseTicker, make_ticker
-from tests.offboard.test_mocap_input import _publisher, sample, sessions  # noqa: F401 - the fixture
+from tests.offboard.test_mocap_input import _publisher, sample
 
 
-def test_a_new_pose_starts_a_tick_before_the_timer(sessions):  # noqa: F811
+def test_a_new_pose_starts_a_tick_before_the_timer(sessions):
     pub_session, sub_session = sessions
     with MocapInput(sub_session, "trig") as inp:
         pub = _publisher(pub_session, pose_key("trig"))
@@ -37,7 +37,7 @@ def test_a_new_pose_starts_a_tick_before_the_timer(sessions):  # noqa: F811
         pub.undeclare()
 
 
-def test_without_poses_the_ticks_come_at_the_fixed_rate(sessions):  # noqa: F811
+def test_without_poses_the_ticks_come_at_the_fixed_rate(sessions):
     pub_session, sub_session = sessions
     with MocapInput(sub_session, "quiet") as inp:
         ticker = PoseTicker(inp, 50.0, 1e-4, 1.0)
@@ -48,7 +48,7 @@ def test_without_poses_the_ticks_come_at_the_fixed_rate(sessions):  # noqa: F811
         assert [t.index for t in ticks] == list(range(6))
 
 
-def test_an_old_pose_does_not_trigger_twice(sessions):  # noqa: F811
+def test_an_old_pose_does_not_trigger_twice(sessions):
     pub_session, sub_session = sessions
     with MocapInput(sub_session, "once") as inp:
         pub = _publisher(pub_session, pose_key("once"))

@@ -7,12 +7,16 @@ The client is a plain pymavlink ``udpin`` link on a free loopback port; the vehi
 from __future__ import annotations
 
 import math
+import random
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 from interfaces.frames import quat_from_euler
 from interfaces.mavlink import mavlink, mavutil
+from sim_bridge.airframe import Airframe
 from sim_bridge.config import VehicleConfig
+from sim_bridge.plant import Plant
 from sim_bridge.vehicle_main import VehicleServer
 from tests.conftest import free_tcp_port, free_udp_port
 
@@ -194,3 +198,51 @@ def start_vehicle(cfg: VehicleConfig) -> VehicleServer:
 
 def hover_thrust_for(theta: float, hover: float = 0.5) -> float:
     return hover / math.cos(theta)
+
+
+def running_vehicle(autopilot: str, params) -> Iterator[tuple[VehicleServer, Client]]:
+    """A fixture's body (``yield from``): a started lockstep vehicle with ``params`` and a client; both closed."""
+    cfg, port = vehicle_config(autopilot, params=params)
+    client = Client(port, autopilot)
+    vehicle = start_vehicle(cfg)
+    yield vehicle, client
+    vehicle.stop()
+    vehicle.close()
+    client.close()
+
+
+def listed_param_names(c: Client, vehicle: VehicleServer, timeout_s: float = 2.0) -> set[str]:
+    """PARAM_REQUEST_LIST, then the names of the PARAM_VALUEs that came (all the vehicle's, or those in time)."""
+    c.conn.mav.param_request_list_send(1, 1)
+    deadline = time.monotonic() + timeout_s
+    while len(c.seen.params) < len(vehicle.params) and time.monotonic() < deadline:
+        c.recv(0.05)
+    return set(c.seen.params)
+
+
+def altitude_up(c: Client) -> float:
+    """Height above the start from the last LOCAL_POSITION_NED (0 before one arrived)."""
+    return -c.seen.lpn.z if c.seen.lpn is not None else 0.0
+
+
+def climb_rate_up(c: Client) -> float:
+    """Upward speed from the last LOCAL_POSITION_NED (0 before one arrived)."""
+    return -c.seen.lpn.vz if c.seen.lpn is not None else 0.0
+
+
+def assert_airframe_steps_as_the_plant(params, seed: int, steps: int) -> tuple[Airframe, Plant]:
+    """Random (u1, u2) in the air from one state: the airframe's state and motor forces equal the plant's, float
+    for float, at every 1 ms step. Returns both for further checks."""
+    state = (0.3, -0.2, 50.0, 0.4, 0.05, -0.1)
+    forces = (0.5 * params.m * params.g,) * 2
+    plant = Plant(params, state, motor_forces=forces)
+    af = Airframe(params, 0.5, state, forces)
+    rng = random.Random(seed)
+    for _ in range(steps):
+        u1 = rng.uniform(0.0, 2.5 * params.m * params.g)
+        u2 = rng.uniform(-1.5, 1.5)
+        plant.step(u1, u2, 0.001)
+        af.step(u1, u2, 0.001)
+        assert af.state6 == plant.state.as_tuple()
+        assert (af.f1, af.f2) == plant.motor_forces
+    return af, plant

@@ -18,7 +18,7 @@ from interfaces.frames import (
     rotation_vector_from_quat,
 )
 from interfaces.pose_wire import SIZE, decode_pose
-from interfaces.zenoh_session import open_session, wait_for_subscribers
+from interfaces.zenoh_session import wait_for_subscribers
 from sim_bridge.mocap_emulator import Dropout, MocapEmulator, MocapSampler, OcclusionBursts, PoseJump
 
 MS = 1_000_000
@@ -231,13 +231,6 @@ def test_bad_arguments_name_the_parameter():
         s.step(5 * MS, POS, Q, 0)
 
 
-@pytest.fixture
-def sessions(zenoh_endpoint):
-    pub = open_session(listen=[zenoh_endpoint])
-    sub = open_session(connect=[zenoh_endpoint])
-    yield pub, sub
-    sub.close()
-    pub.close()
 
 
 def test_publishes_native_v1_on_the_body_key(sessions):

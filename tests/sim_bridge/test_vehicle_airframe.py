@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import math
-import random
 
 import pytest
 
 from sim_bridge.airframe import Airframe
 from sim_bridge.attitude_control import AttitudeControlParams, PitchRateController, pitch_rate_setpoint
-from sim_bridge.plant import Plant, PlantParams
+from sim_bridge.plant import PlantParams
+from tests.sim_bridge.helpers import assert_airframe_steps_as_the_plant
 
 PARAMS = [
     PlantParams(),
@@ -21,18 +21,7 @@ PARAMS = [
 
 @pytest.mark.parametrize("params", PARAMS, ids=["ideal", "limits+eps", "flight", "fast-lag"])
 def test_airframe_step_equals_plant_step_in_the_air(params):
-    state = (0.3, -0.2, 50.0, 0.4, 0.05, -0.1)
-    forces = (0.5 * params.m * params.g,) * 2
-    plant = Plant(params, state, motor_forces=forces)
-    af = Airframe(params, 0.5, state, forces)
-    rng = random.Random(5)
-    for _ in range(3000):
-        u1 = rng.uniform(0.0, 2.5 * params.m * params.g)
-        u2 = rng.uniform(-1.5, 1.5)
-        plant.step(u1, u2, 0.001)
-        af.step(u1, u2, 0.001)
-        assert af.state6 == plant.state.as_tuple()
-        assert (af.f1, af.f2) == plant.motor_forces
+    af, plant = assert_airframe_steps_as_the_plant(params, seed=5, steps=3000)
     assert af.clip_count == plant.clip_count
 
 

@@ -7,28 +7,22 @@ import time
 
 import pytest
 
-from tests.sim_bridge.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import (
+    Client,
+    LockstepDriver,
+    M,
+    altitude_up,
+    climb_rate_up,
+    listed_param_names,
+    running_vehicle,
+)
 
 AP_PARAMS = (("GUID_TIMEOUT", 0.5), ("LAND_SPEED", 150))
 
 
 @pytest.fixture
 def ardupilot():
-    cfg, port = vehicle_config("ardupilot", params=AP_PARAMS)
-    client = Client(port, "ardupilot")
-    vehicle = start_vehicle(cfg)
-    yield vehicle, client
-    vehicle.stop()
-    vehicle.close()
-    client.close()
-
-
-def _alt(c: Client) -> float:
-    return -c.seen.lpn.z if c.seen.lpn is not None else 0.0
-
-
-def _vz_up(c: Client) -> float:
-    return -c.seen.lpn.vz if c.seen.lpn is not None else 0.0
+    yield from running_vehicle("ardupilot", AP_PARAMS)
 
 
 def _set_param(c: Client, name: str, value: float, ptype=M.MAV_PARAM_TYPE_INT32):
@@ -59,25 +53,25 @@ def test_ardupilot_modes_climb_rate_and_thrust_semantics_timeout_land(ardupilot)
     opts = _set_param(c, "GUID_OPTIONS", 0.0)
     assert opts.param_type == M.MAV_PARAM_TYPE_INT32 and opts.param_value == 0.0  # C-cast encoding
     drv.run_until(1.0, lambda t: (0.0, 0.5))
-    assert _alt(c) == pytest.approx(0.0, abs=1e-6), "0.5 on the ground: stays landed"
+    assert altitude_up(c) == pytest.approx(0.0, abs=1e-6), "0.5 on the ground: stays landed"
     # 0.8 -> (0.8 - 0.5) * 2 * WPNAV_SPEED_UP (2.5 m/s) = 1.5 m/s up
     drv.run_until(3.5, lambda t: (0.0, 0.8))
-    assert _vz_up(c) == pytest.approx(1.5, abs=0.15)
+    assert climb_rate_up(c) == pytest.approx(1.5, abs=0.15)
     drv.run_until(5.0, lambda t: (0.0, 0.5))
-    assert abs(_vz_up(c)) < 0.1, "0.5 holds the altitude"
+    assert abs(climb_rate_up(c)) < 0.1, "0.5 holds the altitude"
     # 0.3 -> (0.5 - 0.3) * 2 * -WPNAV_SPEED_DN (1.5 m/s) = -0.6 m/s
     drv.run_until(6.5, lambda t: (0.0, 0.3))
-    assert _vz_up(c) == pytest.approx(-0.6, abs=0.1)
+    assert climb_rate_up(c) == pytest.approx(-0.6, abs=0.1)
 
     # GUID_OPTIONS bit 3: thrust is thrust, through the airframe's TRUE hover thrust (0.367 on the SITL quad, while
     # MOT_THST_HOVER says 0.39): 0.44 accelerates up at ~2 m/s^2
     opts = _set_param(c, "GUID_OPTIONS", 8.0)
     assert opts.param_value == 8.0
     t0 = drv.T_ms / 1000
-    v0 = _vz_up(c)
+    v0 = climb_rate_up(c)
     drv.run_until(t0 + 1.0, lambda t: (0.0, 0.44))
-    assert _vz_up(c) - v0 > 1.5, "thrust-as-thrust: no climb-rate limit"
-    alt_before_silence = _alt(c)
+    assert climb_rate_up(c) - v0 > 1.5, "thrust-as-thrust: no climb-rate limit"
+    alt_before_silence = altitude_up(c)
     assert alt_before_silence > 1.0
 
     # silence: drop to real time, GUID_TIMEOUT (0.5 s) -> level, climb rate 0; the mode stays GUIDED_NOGPS
@@ -88,7 +82,7 @@ def test_ardupilot_modes_climb_rate_and_thrust_semantics_timeout_land(ardupilot)
     deadline = time.monotonic() + 2.0
     while time.monotonic() < deadline:
         c.recv(0.05)
-    assert abs(_vz_up(c)) < 0.15
+    assert abs(climb_rate_up(c)) < 0.15
     assert abs(c.seen.attitude.pitch) < 0.02
     assert c.seen.heartbeat.custom_mode == 20
     assert c.seen.heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
@@ -100,7 +94,7 @@ def test_ardupilot_modes_climb_rate_and_thrust_semantics_timeout_land(ardupilot)
         c.recv(0.05)
     assert not c.seen.heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     assert c.seen.heartbeat.custom_mode == 9
-    assert _alt(c) == pytest.approx(0.0, abs=0.01)
+    assert altitude_up(c) == pytest.approx(0.0, abs=0.01)
     assert any("Disarmed by landing" in t for t in c.seen.texts)
 
 
@@ -109,11 +103,7 @@ def test_ardupilot_force_values_params_and_arming_rules(ardupilot):
     drv = LockstepDriver(c)
     drv.step(lambda t: None)
     # each flavour exposes its own parameter names
-    c.conn.mav.param_request_list_send(1, 1)
-    deadline = time.monotonic() + 2.0
-    while len(c.seen.params) < len(vehicle.params) and time.monotonic() < deadline:
-        c.recv(0.05)
-    names = set(c.seen.params)
+    names = listed_param_names(c, vehicle)
     assert {"MOT_THST_HOVER", "GUID_TIMEOUT", "GUID_OPTIONS"} <= names
     assert not names & {"MPC_THR_HOVER", "COM_OF_LOSS_T", "COM_OBL_RC_ACT"}
     assert c.seen.params["LAND_SPEED"].param_type == M.MAV_PARAM_TYPE_INT16

@@ -5,13 +5,13 @@ the plant and the vehicle's fast integrator; the paper's plant unchanged without
 from __future__ import annotations
 
 import math
-import random
 
 import pytest
 
 from sim_bridge.airframe import Airframe
 from sim_bridge.config import VehicleConfig
-from sim_bridge.plant import Plant, PlantParams, derivatives
+from sim_bridge.plant import PlantParams, derivatives
+from tests.sim_bridge.helpers import assert_airframe_steps_as_the_plant
 
 DRAG = [
     PlantParams(drag_kdv=1.0, drag_kdw=0.025),
@@ -42,18 +42,7 @@ def test_derivatives_with_and_without_drag():
 
 @pytest.mark.parametrize("params", DRAG, ids=["ideal", "flight", "fast-lag", "limits+eps"])
 def test_airframe_with_drag_equals_plant_step(params):
-    state = (0.3, -0.2, 50.0, 0.4, 0.05, -0.1)
-    forces = (0.5 * params.m * params.g,) * 2
-    plant = Plant(params, state, motor_forces=forces)
-    af = Airframe(params, 0.5, state, forces)
-    rng = random.Random(7)
-    for _ in range(2000):
-        u1 = rng.uniform(0.0, 2.5 * params.m * params.g)
-        u2 = rng.uniform(-1.5, 1.5)
-        plant.step(u1, u2, 0.001)
-        af.step(u1, u2, 0.001)
-        assert af.state6 == plant.state.as_tuple()
-        assert (af.f1, af.f2) == plant.motor_forces
+    assert_airframe_steps_as_the_plant(params, seed=7, steps=2000)
 
 
 def test_terminal_velocity_and_angular_damping():

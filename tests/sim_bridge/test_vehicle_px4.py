@@ -11,28 +11,22 @@ import time
 
 import pytest
 
-from tests.sim_bridge.helpers import NO_SETPOINT, Client, LockstepDriver, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import (
+    NO_SETPOINT,
+    LockstepDriver,
+    M,
+    altitude_up,
+    climb_rate_up,
+    listed_param_names,
+    running_vehicle,
+)
 
 PX4_PARAMS = (("COM_OF_LOSS_T", 0.5), ("MPC_LAND_SPEED", 1.5), ("COM_DISARM_LAND", 0.5))
 
 
 @pytest.fixture
 def px4():
-    cfg, port = vehicle_config("px4", params=PX4_PARAMS)
-    client = Client(port, "px4")
-    vehicle = start_vehicle(cfg)
-    yield vehicle, client
-    vehicle.stop()
-    vehicle.close()
-    client.close()
-
-
-def _alt(c: Client) -> float:
-    return -c.seen.lpn.z if c.seen.lpn is not None else 0.0
-
-
-def _vz_up(c: Client) -> float:
-    return -c.seen.lpn.vz if c.seen.lpn is not None else 0.0
+    yield from running_vehicle("px4", PX4_PARAMS)
 
 
 def test_px4_flight_offboard_entry_thrust_pitch_failsafe_land(px4):
@@ -57,25 +51,25 @@ def test_px4_flight_offboard_entry_thrust_pitch_failsafe_land(px4):
     assert c.set_mode(6) == M.MAV_RESULT_ACCEPTED
     assert any("Offboard not possible" in t for t in c.seen.texts)  # sent at the sync point after the refusal
     drv.step(lambda t: (0.0, 0.0))
-    assert _alt(c) == pytest.approx(0.0, abs=1e-6), "idle thrust: the vehicle rests on the ground"
+    assert altitude_up(c) == pytest.approx(0.0, abs=1e-6), "idle thrust: the vehicle rests on the ground"
 
     # thrust above hover (0.5): it climbs
     t0 = drv.T_ms / 1000
-    drv.run_until(t0 + 3.0, lambda t: (0.0, 0.6), stop=lambda: _alt(c) > 1.5)
-    assert _alt(c) > 1.4 and _vz_up(c) > 0.5
+    drv.run_until(t0 + 3.0, lambda t: (0.0, 0.6), stop=lambda: altitude_up(c) > 1.5)
+    assert altitude_up(c) > 1.4 and climb_rate_up(c) > 0.5
     assert c.seen.heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     assert c.mode_name(c.seen.heartbeat) == "OFFBOARD"
     assert c.seen.ext.landed_state == M.MAV_LANDED_STATE_IN_AIR
     # thrust below hover: it descends
-    top = _alt(c)
+    top = altitude_up(c)
     t0 = drv.T_ms / 1000
-    drv.run_until(t0 + 3.0, lambda t: (0.0, 0.35), stop=lambda: _vz_up(c) < -0.5)
-    assert _vz_up(c) < -0.5
+    drv.run_until(t0 + 3.0, lambda t: (0.0, 0.35), stop=lambda: climb_rate_up(c) < -0.5)
+    assert climb_rate_up(c) < -0.5
 
     # pitch as commanded (ATTITUDE), altitude held by a small PD on LOCAL_POSITION_NED
     def hold(theta):
         def tick(t):
-            a = 2.0 * (1.2 - _alt(c)) - 2.5 * _vz_up(c)
+            a = 2.0 * (1.2 - altitude_up(c)) - 2.5 * climb_rate_up(c)
             return theta, 0.5 * (1.0 + a / 9.81) / math.cos(theta)
 
         return tick
@@ -132,7 +126,7 @@ def test_px4_arming_rules_and_force_values(px4):
     assert any("Arming denied: no offboard signal" in t for t in c.seen.texts), c.seen.texts
     # fly up, then disarming in the air needs the force value
     t0 = drv.T_ms / 1000
-    drv.run_until(t0 + 3.0, lambda t: (0.0, 0.65), stop=lambda: _alt(c) > 0.5)
+    drv.run_until(t0 + 3.0, lambda t: (0.0, 0.65), stop=lambda: altitude_up(c) > 0.5)
     assert c.arm(False) == M.MAV_RESULT_TEMPORARILY_REJECTED
     assert c.arm(False, force=21196) == M.MAV_RESULT_ACCEPTED
     drv.step(lambda t: (0.0, 0.65))
@@ -145,7 +139,7 @@ def test_px4_arming_rules_and_force_values(px4):
     assert c.set_mode(4, 4) == M.MAV_RESULT_TEMPORARILY_REJECTED  # AUTO.MISSION
     # a vehicle dropped from 0.5 m lands hard but stays on the ground
     drv.run_until(drv.T_ms / 1000 + 1.0, lambda t: None)
-    assert _alt(c) == pytest.approx(0.0, abs=1e-6)
+    assert altitude_up(c) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_px4_setpoint_rejects_unknown_command_timesync_params(px4):
@@ -174,11 +168,7 @@ def test_px4_setpoint_rejects_unknown_command_timesync_params(px4):
     ts = c.wait_for("TIMESYNC", 2.0, lambda m: m.ts1 == 123456789)
     assert ts.tc1 == (drv.T_ms + 4) * 1_000_000
     # parameters: the PX4 names, integer COM_OBL_RC_ACT bytewise-encoded
-    c.conn.mav.param_request_list_send(1, 1)
-    deadline = time.monotonic() + 2.0
-    while len(c.seen.params) < len(vehicle.params) and time.monotonic() < deadline:
-        c.recv(0.05)
-    names = set(c.seen.params)
+    names = listed_param_names(c, vehicle)
     assert {"MPC_THR_HOVER", "COM_OF_LOSS_T", "COM_OBL_RC_ACT"} <= names
     assert not names & {"MOT_THST_HOVER", "GUID_TIMEOUT", "GUID_OPTIONS"}
     obl = c.seen.params["COM_OBL_RC_ACT"]

@@ -6,22 +6,13 @@ import json
 
 import pytest
 
+from tests.tools.test_metrics import INDEX_KEYS, METRIC_KEYS
 from tools import cli
 from tools.plots import FIGURES
 
 # Short and coarse: the schema does not depend on the horizon.
 FAST = ["--dt", "0.01", "--t-end", "6", "--switch-times", "0,2,4"]
 
-INDEX_KEYS = {"iae", "ise", "itae", "itse"}
-METRIC_KEYS = {
-    "x",
-    "z",
-    "peak_abs_theta_rad",
-    "max_abs_z_error_m",
-    "max_altitude_drop_m",
-    "peak_abs_u2",
-    "settling_time_s",
-}
 
 
 def _check_record(rec: dict, controller: str, params: str, dt: float, n_segments: int) -> None:

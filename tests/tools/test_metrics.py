@@ -14,6 +14,17 @@ from tools.metrics import (
     settling_times,
 )
 
+INDEX_KEYS = {"iae", "ise", "itae", "itse"}
+METRIC_KEYS = {
+    "x",
+    "z",
+    "peak_abs_theta_rad",
+    "max_abs_z_error_m",
+    "max_altitude_drop_m",
+    "peak_abs_u2",
+    "settling_time_s",
+}
+
 
 def _signals(t, x, x_r, z=None, z_r=None, theta=None, u2=None):
     n = len(t)
@@ -96,15 +107,7 @@ def test_scenario_metrics_layout_and_peaks():
     theta = 0.2 * np.sin(3 * t)
     u2 = -3.0 * np.exp(-t)
     m = scenario_metrics(_signals(t, np.full_like(t, 2.0), np.full_like(t, 2.0), z=z, theta=theta, u2=u2))
-    assert set(m) == {
-        "x",
-        "z",
-        "peak_abs_theta_rad",
-        "max_abs_z_error_m",
-        "max_altitude_drop_m",
-        "peak_abs_u2",
-        "settling_time_s",
-    }
+    assert set(m) == METRIC_KEYS
     assert set(m["x"]) == set(m["z"]) == {"iae", "ise", "itae", "itse"}
     assert m["x"]["iae"] == 0.0 and m["settling_time_s"] == [0.0]
     assert m["max_altitude_drop_m"] == pytest.approx(0.1, rel=1e-6)
