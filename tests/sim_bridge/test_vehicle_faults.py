@@ -128,7 +128,7 @@ def _pitch_step(airframe: dict, t_s: float = 0.4) -> list[float]:
     out = []
     for _ in range(round(t_s / sim.dt)):
         rate_sp = ctrl.rate_setpoint(0.01, af.th)
-        u2 = sim._J * ctrl.angular_accel(rate_sp, af.thd, sim.dt)
+        u2 = cfg.airframe.autopilot_inertia_kgm2 * ctrl.angular_accel(rate_sp, af.thd, sim.dt)  # the tuned inertia
         af.step(af.params.m * af.params.g, u2, sim.dt)
         out.append(af.th)
     return out
