@@ -13,7 +13,7 @@ from sim_bridge.airframe import Airframe
 from sim_bridge.config import AirframeConfig, MocapConfig, SimConfig, VehicleConfig, config_from_dict
 from sim_bridge.plant import Plant, PlantParams
 from sim_bridge.vehicle_model import VehicleModel
-from tests.vehicle.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
+from tests.sim_bridge.helpers import Client, LockstepDriver, M, start_vehicle, vehicle_config
 
 
 # -- config ---------------------------------------------------------------------------------------------------------
@@ -128,7 +128,7 @@ def _pitch_step(airframe: dict, t_s: float = 0.4) -> list[float]:
     out = []
     for _ in range(round(t_s / sim.dt)):
         rate_sp = ctrl.rate_setpoint(0.01, af.th)
-        u2 = sim._J * ctrl.angular_accel(rate_sp, af.thd, sim.dt)
+        u2 = cfg.airframe.autopilot_inertia_kgm2 * ctrl.angular_accel(rate_sp, af.thd, sim.dt)  # the tuned inertia
         af.step(af.params.m * af.params.g, u2, sim.dt)
         out.append(af.th)
     return out
@@ -198,6 +198,7 @@ def test_lockstep_reboot_goes_silent_falls_and_boots_disarmed_with_a_new_clock()
 
 
 # -- reboot over MAVLink, real time ---------------------------------------------------------------------------------
+@pytest.mark.realtime  # the silence is measured on the wall clock
 def test_real_time_reboot_is_silent_on_the_wall_clock_then_time_boot_ms_restarts():
     cfg, port = vehicle_config("px4", lockstep=False, sim={"reboot_at_s": 0.4, "reboot_duration_s": 0.5})
     c = Client(port)
