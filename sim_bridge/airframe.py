@@ -4,7 +4,7 @@
 (Eqs. 2-4, Eq. 8 mixing with motor 1 = FRONT, per-motor clipping to ``[0, f_max]``, a weak motor's
 ``motor_efficiency``, optional first-order motor lag integrated with the body in one RK4, the same sub-stepping rule):
 both integrate with :mod:`sim_bridge.pvtol_dynamics`, the one copy of the equations and the RK4 step
-(``tests/vehicle/test_vehicle_airframe.py`` checks the two against each other and ``pvtol bench vehicle`` measures
+(``tests/sim_bridge/test_vehicle_airframe.py`` checks the two against each other and ``pvtol bench vehicle`` measures
 both). With the plant's ``drag_kdv`` / ``drag_kdw`` (PX4 SIH's linear drag) the equations carry the drag terms; with
 both 0 they subtract exact zeros, so the paper's plant stays bit for bit what it was.
 

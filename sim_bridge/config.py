@@ -3,7 +3,8 @@
 Every section is a frozen dataclass whose fields declare their ranges (``interfaces.config_schema.setting``),
 checked on construction; the loader rejects unknown keys and wrong types, and every message names the key
 (``physics.rate_hz must be a finite number >= 50 and <= 20000, got -3``). docs/reference/configuration.md lists
-every key (generated). A TOML file mirrors the dataclasses (see ``docs/readme/30-vehicle.md`` for a full example)::
+every key (generated). A TOML file mirrors the dataclasses (``docs/simulated-vehicle/index.md`` has a full
+example)::
 
     autopilot = "ardupilot"          # or "px4"
     psi_line_deg = 0.0               # heading of the flight line (0 = north)

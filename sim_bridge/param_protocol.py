@@ -8,7 +8,7 @@ One of the handler sets of ``sim_bridge.vehicle_main.VehicleServer``. What each 
   GCS_Param.cpp`` ``handle_param_request_read``).
 - PARAM_SET of an unknown name: no PARAM_VALUE and no STATUSTEXT from either. PX4 prints "unknown param: <name>" on
   its own console only (``PX4_ERR``) and sends a PARAM_ERROR (a development-dialect message this vehicle does not
-  emulate); the real PX4 SIH SITL sent no STATUSTEXT (``tests/vehicle/data/transcript-px4.json``, step "param set
+  emulate); the real PX4 SIH SITL sent no STATUSTEXT (``tests/sim_bridge/data/transcript-px4.json``, step "param set
   PVTOL_NO_SUCH"). ArduPilot (``GCS_Param.cpp`` ``handle_param_set``) ignores it. PX4 also refuses a PARAM_SET
   whose ``param_type`` is not the parameter's (INT32 vs REAL32), again on its console only ("param types mismatch
   param: <name>"), with no PARAM_VALUE. ArduPilot takes the value as its own type whatever the field says.

@@ -15,7 +15,7 @@ a first-order motor lag makes them states: ``f_i' = (f_i_cmd - f_i) / tau``.
 Who calls it: :class:`sim_bridge.plant.Plant` (the reference model), :class:`sim_bridge.airframe.Airframe` (the
 vehicle's hot path, plus ground contact) and :func:`tools.scenario.run_scenario` (the paper's Sec. 4 scenario, the law
 evaluated inside the RK4 stages). Floating point: one operation order for all of them, so a trajectory is the same
-float for float whichever of them flies it (``tests/vehicle/test_vehicle_airframe.py``).
+float for float whichever of them flies it (``tests/sim_bridge/test_vehicle_airframe.py``).
 
 - :func:`accelerations`: Eqs. 2-4 at one state;
 - :func:`rk4_body`: one classical RK4 step of the body's six states under an input ``(u1, u2)`` that is either held

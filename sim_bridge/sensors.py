@@ -5,7 +5,7 @@
   rate plus white noise (``gyro_noise_rad_s``); LOCAL_POSITION_NED gets white position noise (``position_noise_m``).
   A slowly wandering pitch error, first-order Gauss-Markov (std ``attitude_walk_rad``, correlation time
   ``attitude_walk_tau_s``), is what a real EKF's tilt estimate does: PX4 SIH's EKF2 pitch wandered 0.75-0.93 deg
-  (std) from the true one with 2.9-7.8 s correlation time in our SITL flights (tests/vehicle/data/sih-estimate.json).
+  (std) from the true one with 2.9-7.8 s correlation time in our SITL flights (tests/sim_bridge/data/sih-estimate.json).
   The autopilot *controls on this estimate* (a biased estimate makes the vehicle fly with a true tilt of ``-bias``
   while reporting the setpoint, as a real one does), and telemetry reports it. Seeded, so lockstep runs repeat.
 - ``DelayLine``: telemetry latency. The content of attitude/position telemetry is the estimate from

@@ -14,7 +14,7 @@ with each, and so the vehicle:
   offboardCheck.cpp``), climbs, stops (-> Hold, MAVSDK ``offboard_impl.cpp``) and lands (``action.land()`` ->
   NAV_LAND).
 - ``takeoff_and_land.py``: real PX4 with a GPS takes off to MIS_TAKEOFF_ALT; the vehicle has no takeoff mode and
-  refuses NAV_TAKEOFF (a deliberate departure, docs/readme/31-clients.md), so the example dies at its
+  refuses NAV_TAKEOFF (a deliberate departure, docs/simulated-vehicle/clients.md), so the example dies at its
   ``action.takeoff()`` with MAVSDK's ActionError. Pinned here so that a takeoff mode would show.
 - ``all_params.py`` lists the parameter table, ``firmware_version.py`` the AUTOPILOT_VERSION (PX4 v1.16.0 release:
   ``src/lib/version/version.c``), ``telemetry.py`` battery, in-air and global position (with a GPS).
@@ -141,8 +141,9 @@ def test_offboard_attitude_waits_for_a_global_position(autopilot, sections):
 @pytest.mark.parametrize("example", ["offboard_velocity_body", "offboard_position_ned"])
 def test_velocity_and_position_offboard_examples_are_refused(example, caplog):
     """Real PX4 with a GPS flies them; the vehicle takes attitude and rate setpoints only (a deliberate departure,
-    docs/readme/31-clients.md), so SET_POSITION_TARGET_LOCAL_NED makes no setpoint stream and ``offboard.start()``
-    gets COMMAND_DENIED "Offboard not possible: no setpoint stream"; the example takes its failure path."""
+    docs/simulated-vehicle/clients.md), so SET_POSITION_TARGET_LOCAL_NED makes no setpoint stream and
+    ``offboard.start()`` gets COMMAND_DENIED "Offboard not possible: no setpoint stream";
+    the example takes its failure path."""
     caplog.set_level(logging.INFO, logger="sim_bridge.vehicle")
     with Run(example, **GPS) as run:
         rc = run.example.wait(60.0)

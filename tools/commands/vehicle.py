@@ -56,7 +56,8 @@ def add_parser(subparsers) -> None:
         help="with a key, drop unsigned, badly signed and replayed frames (counted)",
     )
     add_foxglove_argument(p, "the published mocap poses and the true pose")
-    p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (see the README)")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="TOML configuration (every key: docs/reference/configuration.md)")
     p.add_argument("--log-level", choices=_LEVELS, default="info")
     p.add_argument("--json", action="store_true", help="print the run statistics as JSON on exit")
     p.set_defaults(func=handler)
