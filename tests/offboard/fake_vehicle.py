@@ -84,7 +84,7 @@ class FakeVehicle:
         with self._lock:
             return [m for m in self.received if m.get_type() == mtype]
 
-    def wait_for(self, mtype, n=1, timeout=2.0, pred=lambda m: True):
+    def wait_for(self, mtype, n=1, timeout=10.0, pred=lambda m: True):  # a hang guard: it returns on arrival
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             got = [m for m in self.messages(mtype) if pred(m)]

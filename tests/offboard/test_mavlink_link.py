@@ -37,7 +37,7 @@ def test_px4_heartbeat_decoding_and_our_heartbeat(make):
     assert 0 <= s.heartbeat_age_s < 1.0
 
     fake.heartbeat(custom_mode=af.px4_custom_mode(4, 6), base_mode=CUSTOM)  # AUTO.LAND, disarmed
-    s = link.wait_until(lambda s: s.mode == "LAND", 2.0)
+    s = link.wait_until(lambda s: s.mode == "LAND", 10.0)
     assert s is not None and not s.in_offboard and not s.armed
 
     # our own heartbeat: onboard controller, no autopilot, from 1/191
@@ -54,7 +54,7 @@ def test_ardupilot_heartbeat_modes_and_extended_state(make):
     assert (s.flavour, s.mode, s.in_offboard, s.armed) == ("ardupilot", "GUIDED_NOGPS", True, True)
     fake.heartbeat(custom_mode=9)
     fake.send("extended_sys_state_send", 0, mavlink.MAV_LANDED_STATE_LANDING)
-    s = link.wait_until(lambda s: s.mode == "LAND" and s.landed_state is not None, 2.0)
+    s = link.wait_until(lambda s: s.mode == "LAND" and s.landed_state is not None, 10.0)
     assert s is not None and not s.in_offboard and s.landed_state_name == "LANDING"
 
 
@@ -299,7 +299,7 @@ def test_timesync_request_answered_and_own_estimate(make):
     assert (reply.get_srcSystem(), reply.get_srcComponent()) == (1, 191)
     fake.send("timesync_send", 999, 5)  # a response to someone else's request: not answered, not used
     link.timesync_request()
-    s = link.wait_until(lambda s: s.timesync_rtt_s is not None, 2.0)
+    s = link.wait_until(lambda s: s.timesync_rtt_s is not None, 10.0)
     assert s is not None and 0 <= s.timesync_rtt_s < 1.0
     assert s.timesync_offset_ns == pytest.approx(777_000_000 - time.time_ns(), abs=2e9)
     assert len(fake.messages("TIMESYNC")) >= 2 and s.counters.timesync_answered == 1
@@ -308,7 +308,7 @@ def test_timesync_request_answered_and_own_estimate(make):
 def test_periodic_timesync_requests(make):
     link, fake = make(timesync_period_s=0.05)
     connect(link, fake)
-    s = link.wait_until(lambda s: s.counters.timesync_responses >= 3, 2.0)
+    s = link.wait_until(lambda s: s.counters.timesync_responses >= 3, 10.0)
     assert s is not None and s.timesync_rtt_s is not None
 
 

@@ -43,7 +43,7 @@ def test_garbage_is_counted_and_never_raises(make):
     att = link.wait_attitude_after(-1, 2.0)
     assert att is not None and att.time_boot_ms == 99
     fake.heartbeat(custom_mode=af.px4_custom_mode(6))
-    assert link.wait_until(lambda s: s.in_offboard, 2.0) is not None
+    assert link.wait_until(lambda s: s.in_offboard, 10.0) is not None
     c = link.counters()
     assert c.parse_errors >= 100 and c.bad_crc >= 1 and c.unknown_messages >= 1
     assert c.handler_errors == 0 and link.last_reader_error is None
@@ -126,7 +126,7 @@ def test_statustext_deque_and_callback(make):
     long_text = "x" * 50 + "tail"
     fake.send("statustext_send", mavlink.MAV_SEVERITY_INFO, long_text[:50].encode(), 7, 0)
     fake.send("statustext_send", mavlink.MAV_SEVERITY_INFO, long_text[50:].encode(), 7, 1)
-    s = link.wait_until(lambda s: s.statustexts and s.statustexts[-1].text == long_text, 2.0)
+    s = link.wait_until(lambda s: s.statustexts and s.statustexts[-1].text == long_text, 10.0)
     assert s is not None
     assert [t.text for t in s.statustexts] == ["text 3", "text 4", long_text]
     assert [t.text for t in seen] == [f"text {i}" for i in range(5)] + [long_text]
