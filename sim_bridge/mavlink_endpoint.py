@@ -277,6 +277,7 @@ class MavlinkEndpoint:
         return self.poll()
 
     def _parse(self, link: Link, data: bytes) -> list:
+        link.rx_bytes += len(data)
         if link.sock is not None and data and data[0] == 0xFD:
             msgs = self._decode_datagram(link, data)
             if msgs is not None:
@@ -359,7 +360,8 @@ class MavlinkEndpoint:
             "batched_datagrams": self.datagrams,
             "received": self.received,
             "links": {
-                link.name: {"rx": link.rx, "tx": link.tx, "bad": link.bad, "peers": len(link.peers)}
+                link.name: {"rx": link.rx, "tx": link.tx, "bad": link.bad, "rx_bytes": link.rx_bytes,
+                            "peers": len(link.peers)}
                 for link in self.links
             },
             "signing": self.signing_stats(),

@@ -33,6 +33,7 @@ class Link:
 
     __slots__ = (
         "name",
+        "rx_bytes",
         "conn",
         "parser",
         "answering",
@@ -59,6 +60,8 @@ class Link:
         self.rx = 0
         self.tx = 0
         self.bad = 0
+        self.rx_bytes = 0
+        """Bytes read (every datagram or chunk, whatever it held)."""
         self._timed = False
 
     def fileno(self) -> int | None:

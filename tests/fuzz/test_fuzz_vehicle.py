@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import socket
 import time
-from pathlib import Path
 
 import pytest
 
@@ -123,34 +122,18 @@ def _handled(before: dict, now: dict) -> int:
     return (b["rx"] - a["rx"]) + (b["bad"] - a["bad"])
 
 
-def _udp_queue(port: int) -> tuple[int, int] | None:
-    """(bytes waiting, datagrams the kernel dropped) of the loopback UDP socket bound to ``port``, from Linux's
-    /proc/net/udp; None elsewhere."""
-    try:
-        lines = Path("/proc/net/udp").read_text().splitlines()[1:]
-    except OSError:
-        return None
-    for line in lines:
-        f = line.split()
-        if int(f[1].split(":")[1], 16) == port:
-            return int(f[4].split(":")[1], 16), int(f[-1])
-    return None
+def _rx_bytes(v) -> int:
+    return v.stats()["mavlink"]["links"]["udp"]["rx_bytes"]
 
 
-def _caught_up(port: int, timeout_s: float = 10.0):
-    """``send_udp``'s settle: wait until the vehicle has read every datagram sent so far, so a loaded machine's slow
+def _caught_up(v, base: int, timeout_s: float = 10.0):
+    """``send_udp``'s settle: wait until the vehicle has read every byte sent so far, so a loaded machine's slow
     vehicle thread cannot let the kernel's socket buffer overflow (a datagram dropped there never reaches the vehicle
-    to be counted). The link's counters cannot say it (garbage bytes may count more than once), the kernel can."""
+    to be counted)."""
 
-    def settle(_bytes: int) -> None:
+    def settle(total: int) -> None:
         deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            q = _udp_queue(port)
-            if q is None:
-                time.sleep(0.002)  # not Linux: pace instead
-                return
-            if q[0] == 0:
-                return
+        while _rx_bytes(v) - base < total and time.monotonic() < deadline:
             time.sleep(0.001)
 
     return settle
@@ -165,17 +148,15 @@ def test_vehicle_survives_hostile_udp_and_counts_what_it_refuses(ground):
         assert ground.wait_for(lambda m: m.get_type() == "HEARTBEAT"), "the vehicle never spoke"
         assert answers_a_command(ground, addr)
         before = v.stats()
-        queue_before = _udp_queue(addr[1])
-        sent, _ = send_udp(ground.sock, addr, inputs, burst=32, settle=_caught_up(addr[1]))
+        base = _rx_bytes(v)
+        sent, total = send_udp(ground.sock, addr, inputs, burst=32, settle=_caught_up(v, base))
+        assert _rx_bytes(v) - base == total, "datagrams lost before the vehicle read them: the test's pacing failed"
         assert sent == N
         time.sleep(0.3)
         assert v.running, "the vehicle loop died"
         assert answers_a_command(ground, addr), "the vehicle no longer answers commands after the fuzz"
         t_sim, state = v.truth()
         after = v.stats()
-        queue_after = _udp_queue(addr[1])
-    if queue_before is not None and queue_after is not None:
-        assert queue_after[1] == queue_before[1], "datagrams dropped by the kernel: the test's pacing failed"
     assert all(math.isfinite(x) for x in state), state
     assert t_sim > before["sim_time_s"]
     handled = _handled(before, after)
