@@ -12,6 +12,7 @@ import ast
 import dataclasses
 import functools
 import inspect
+import re
 import textwrap
 import typing
 
@@ -73,7 +74,12 @@ def _type_name(tp) -> str:
 
 
 def _cell(text: str) -> str:
-    return " ".join(text.split()).replace("|", "\\|")
+    """A docstring as one Markdown table cell: reST ``code`` becomes `code`, and outside code a ``<`` that would open
+    an HTML tag is escaped (a bare ``mocap/<body>/pose`` would otherwise vanish from the page; ``<= 200`` stays)."""
+    parts = " ".join(text.split()).replace("``", "`").split("`")
+    for i in range(0, len(parts), 2):  # even parts lie outside code spans
+        parts[i] = re.sub(r"<(?=[A-Za-z/!])", "&lt;", parts[i])
+    return "`".join(parts).replace("|", "\\|")
 
 
 def _default(v) -> str:

@@ -3,7 +3,8 @@
 Every section is a frozen dataclass whose fields declare their ranges (``interfaces.config_schema.setting``),
 checked on construction; the loader rejects unknown keys and wrong types, and every message names the key
 (``physics.rate_hz must be a finite number >= 50 and <= 20000, got -3``). docs/reference/configuration.md lists
-every key (generated). A TOML file mirrors the dataclasses (see ``docs/readme/30-vehicle.md`` for a full example)::
+every key (generated). A TOML file mirrors the dataclasses (``docs/simulated-vehicle/index.md`` has a full
+example)::
 
     autopilot = "ardupilot"          # or "px4"
     psi_line_deg = 0.0               # heading of the flight line (0 = north)
@@ -152,9 +153,10 @@ class MocapConfig:
     """Pose jumps: (t_start_s, duration_s, dx_m, dz_m[, dpitch_deg[, dyaw_deg]]) in sim time: the published pose is
     offset by dx along the flight line, dz up, dpitch nose-up, dyaw about the vertical, for duration_s (a marker
     swap) or, with duration_s = 0, for good (a re-zeroed rigid body)."""
-    transport: str = setting("zenoh", choices=("zenoh", "natnet"))
+    transport: str = setting("zenoh", choices=("zenoh", "natnet", "qtm"))
     """"zenoh": native v1 poses on mocap/<body>/pose; "natnet": streamed as OptiTrack Motive does over UDP
-    (sim_bridge/natnet_server.py), for ``pvtol mocap-bridge`` to put on Zenoh."""
+    (sim_bridge/natnet_server.py), for ``pvtol mocap-bridge`` to put on Zenoh; "qtm": served as Qualisys QTM does
+    (QTM RT protocol, sim_bridge/qtm_server.py)."""
     natnet_host: str = "127.0.0.1"
     """Address of the NatNet server."""
     natnet_port: int = setting(1510, ge=0, le=65535)
@@ -163,6 +165,8 @@ class MocapConfig:
     """Send NatNet frames by multicast (else unicast to the clients that connected)."""
     natnet_version: str = setting("4.1", choices=("3.0", "3.1", "4.0", "4.1"))
     """The NatNet protocol version the server speaks."""
+    qtm_port: int = setting(22222, ge=0, le=65534)
+    """QTM base port (the RT port is base + 1; 0: any free port, logged)."""
 
     def pose_jumps(self) -> tuple[tuple, ...]:
         """``jumps`` as ``sim_bridge.mocap_emulator.PoseJump`` arguments (t_start_s, duration_s or None, dx_m,

@@ -270,14 +270,16 @@ SimVehicle = VehicleServer
 """The old name of ``VehicleServer`` (documented in earlier READMEs; scripts outside the repository use it)."""
 
 
-def run(cfg: VehicleConfig, *, stop_event: threading.Event | None = None) -> dict:
+def run(cfg: VehicleConfig, *, stop_event: threading.Event | None = None, on_mocap=None) -> dict:
     """Run the vehicle in the calling thread until ``stop_event`` is set; returns its statistics.
 
     Meant for a process of its own (``pvtol vehicle``): after setup it freezes the garbage collector's view of the
     objects that exist (``gc.freeze``), so a full collection no longer walks the ~40 000 module-level objects of
     pymavlink, Zenoh and numpy (14 ms each time otherwise, a visible hiccup in a lockstep run).
+    ``on_mocap``: see ``MocapFeed.on_mocap`` (sim_bridge/vehicle_mocap.py).
     """
     vehicle = VehicleServer(cfg, stop_event=stop_event)
+    vehicle.mocap_feed.on_mocap = on_mocap
     try:
         gc.collect()
         gc.freeze()

@@ -1,10 +1,11 @@
 """The simulated vehicle's mocap stream: open the emulator the config asks for, and feed it the true pose.
 
-``open_mocap(cfg, session, lockstep)`` returns the emulator (Zenoh ``MocapEmulator`` or NatNet) and the Zenoh
+``open_mocap(cfg, session, lockstep)`` returns the emulator (Zenoh ``MocapEmulator``, NatNet or QTM) and the Zenoh
 session it opened (None when the caller gave one or none is needed). ``MocapFeed.feed()`` gives the emulator the
 true pose at a step where it has something due (``MocapSampler.next_event_ns``: the steps in between would not
 change anything it does). The mocap is its own system: it runs on the world clock (``vehicle.world_offset_ns``
-ahead of the autopilot's), which a reboot of the autopilot does not restart.
+ahead of the autopilot's), which a reboot of the autopilot does not restart. ``MocapFeed.on_mocap``, when set, sees
+every update (the live view: ``pvtol vehicle --foxglove``).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ ROUTE_SETTLE_S = 0.05
 
 
 def open_mocap(cfg, session, lockstep: bool):
-    """(emulator or None, the Zenoh session opened here or None) for ``cfg.mocap`` (``transport`` natnet/zenoh)."""
+    """(emulator or None, the Zenoh session opened here or None) for ``cfg.mocap`` (``transport`` natnet/qtm/zenoh)."""
     if MocapEmulator is None:  # pragma: no cover
         log.warning("sim_bridge.mocap_emulator is not available: running without mocap")
         return None, None
@@ -36,6 +37,10 @@ def open_mocap(cfg, session, lockstep: bool):
         from sim_bridge.natnet_server import open_vehicle_natnet
 
         return open_vehicle_natnet(cfg), None
+    if cfg.mocap.transport == "qtm":
+        from sim_bridge.qtm_server import open_vehicle_qtm
+
+        return open_vehicle_qtm(cfg), None
     z = cfg.zenoh
     opened = None
     if session is None:
@@ -77,12 +82,15 @@ def open_mocap(cfg, session, lockstep: bool):
 class MocapFeed:
     """Feeds ``vehicle.mocap`` the true pose of ``vehicle.sim`` when it has a capture or a release due."""
 
-    __slots__ = ("_v", "next_ns")
+    __slots__ = ("_v", "next_ns", "on_mocap")
 
     def __init__(self, vehicle) -> None:
         self._v = vehicle
         self.next_ns = 0
         """Autopilot-clock time of the emulator's next event (0: call at the next step)."""
+        self.on_mocap = None
+        """``on_mocap(samples, t_world_ns, true_position_ned, true_q_frd_ned)``, on the vehicle thread after every
+        update (``tools.foxglove_live``'s ``vehicle_tap``); it must not raise."""
 
     def feed(self) -> None:
         v = self._v
@@ -96,7 +104,9 @@ class MocapFeed:
         offset = v.world_offset_ns
         world_ns = t_ns + offset
         stamp = world_ns if v.lockstep else time.time_ns()
-        mocap.update(world_ns, pos, q, stamp)
+        samples = mocap.update(world_ns, pos, q, stamp)
+        if self.on_mocap is not None:
+            self.on_mocap(samples, world_ns, pos, q)
         self.next_ns = mocap.sampler.next_event_ns() - offset
 
     def await_subscriber(self, timeout_s: float = 1.0) -> None:

@@ -20,7 +20,8 @@ from sim_bridge.config import VehicleConfig
 from sim_bridge.setpoints import decode_attitude_target
 from sim_bridge.vehicle_main import VehicleServer
 from tests.conftest import free_tcp_port
-from tools.fuzz import KNOWN_VEHICLE_CRASHES, send_udp, vehicle_corpus
+from tools.fuzz import send_udp
+from tools.fuzz_vehicle import KNOWN_VEHICLE_CRASHES, vehicle_corpus
 
 SEED = 6
 N = 4000
@@ -115,6 +116,29 @@ def expected_rejects(inputs) -> tuple[int, int]:
     return wrong, refused
 
 
+def _handled(before: dict, now: dict) -> int:
+    """Datagrams the vehicle's UDP link has read since ``before``: each leaves a message or a bad-frame count."""
+    a, b = before["mavlink"]["links"]["udp"], now["mavlink"]["links"]["udp"]
+    return (b["rx"] - a["rx"]) + (b["bad"] - a["bad"])
+
+
+def _rx_bytes(v) -> int:
+    return v.stats()["mavlink"]["links"]["udp"]["rx_bytes"]
+
+
+def _caught_up(v, base: int, timeout_s: float = 10.0):
+    """``send_udp``'s settle: wait until the vehicle has read every byte sent so far, so a loaded machine's slow
+    vehicle thread cannot let the kernel's socket buffer overflow (a datagram dropped there never reaches the vehicle
+    to be counted)."""
+
+    def settle(total: int) -> None:
+        deadline = time.monotonic() + timeout_s
+        while _rx_bytes(v) - base < total and time.monotonic() < deadline:
+            time.sleep(0.001)
+
+    return settle
+
+
 def test_vehicle_survives_hostile_udp_and_counts_what_it_refuses(ground):
     inputs = list(vehicle_corpus(SEED, N, avoid=frozenset(KNOWN_VEHICLE_CRASHES)))
     wrong, refused = expected_rejects(inputs)
@@ -124,7 +148,9 @@ def test_vehicle_survives_hostile_udp_and_counts_what_it_refuses(ground):
         assert ground.wait_for(lambda m: m.get_type() == "HEARTBEAT"), "the vehicle never spoke"
         assert answers_a_command(ground, addr)
         before = v.stats()
-        sent, _ = send_udp(ground.sock, addr, inputs, burst=32, pause_s=0.002)
+        base = _rx_bytes(v)
+        sent, total = send_udp(ground.sock, addr, inputs, burst=32, settle=_caught_up(v, base))
+        assert _rx_bytes(v) - base == total, "datagrams lost before the vehicle read them: the test's pacing failed"
         assert sent == N
         time.sleep(0.3)
         assert v.running, "the vehicle loop died"
@@ -133,9 +159,8 @@ def test_vehicle_survives_hostile_udp_and_counts_what_it_refuses(ground):
         after = v.stats()
     assert all(math.isfinite(x) for x in state), state
     assert t_sim > before["sim_time_s"]
-    link_before, link_after = before["mavlink"]["links"]["udp"], after["mavlink"]["links"]["udp"]
-    handled = (link_after["rx"] - link_before["rx"]) + (link_after["bad"] - link_before["bad"])
-    assert handled >= N, (link_before, link_after)  # every datagram was read and left a counted trace
+    handled = _handled(before, after)
+    assert handled >= N, (before["mavlink"], after["mavlink"])  # every datagram was read and left a counted trace
     assert after["vehicle_counters"]["wrong_target"] - before["vehicle_counters"]["wrong_target"] == wrong
     rejects = sum(after["setpoint_rejects"].values()) - sum(before["setpoint_rejects"].values())
     assert rejects == refused, after["setpoint_rejects"]

@@ -7,7 +7,7 @@ replayed signed frame is refused by the timestamp rule (older than the stream's 
 minute old); a forged frame cannot poison the timestamp state (pymavlink's own check can be poisoned, see
 ``test_pymavlink_stock_check_can_be_poisoned``); our outgoing timestamps follow the wall clock; the key never shows
 in reprs, logs, exceptions or the flight-log config. The check itself is ``interfaces.mavlink_signing``, shared with
-the simulated vehicle; the vehicle side and a signed flight end to end are ``tests/vehicle/test_vehicle_signing.py``
+the simulated vehicle; the vehicle side and a signed flight end to end are ``tests/sim_bridge/test_vehicle_signing.py``
 and ``tests/e2e/test_signed_flight.py``.
 """
 
@@ -146,8 +146,8 @@ def test_signed_exchange_both_ways(signed):
     link.send_setpoint(AttitudeSetpoint.attitude_thrust((1.0, 0.0, 0.0, 0.0), 0.4), time_boot_ms=1234)
     assert link.command_long(M.MAV_CMD_REQUEST_MESSAGE, (148.0,), timeout_s=1.0).ok  # the peer's ACK is signed too
     sp = peer.wait_for("SET_ATTITUDE_TARGET")[0]
-    assert sp._signed and abs(sp.thrust - 0.4) < 1e-6
-    assert all(m._signed for m in peer.wait_for("HEARTBEAT"))
+    assert sp.get_signed() and abs(sp.thrust - 0.4) < 1e-6
+    assert all(m.get_signed() for m in peer.wait_for("HEARTBEAT"))
     c = link.counters()
     assert c.signed_accepted >= 3 and c.signature_rejected == 0 and c.rx_messages == c.signed_accepted
 

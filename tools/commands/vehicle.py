@@ -12,6 +12,8 @@ import logging
 import signal
 import threading
 
+from tools.commands._foxglove import add_foxglove_argument, open_live_view
+
 _LEVELS = ("debug", "info", "warning", "error")
 
 
@@ -37,11 +39,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("--body", metavar="NAME", help="mocap body name (key mocap/NAME/pose, default pvtol)")
     p.add_argument("--mocap-rate", type=float, metavar="HZ", help="mocap rate (default 120)")
     p.add_argument("--no-mocap", action="store_true", help="do not publish mocap (no Zenoh session)")
-    p.add_argument("--mocap", choices=("zenoh", "natnet"), default=None,
-                   help="mocap transport: zenoh (native poses, default) or natnet (streamed as OptiTrack Motive "
-                        "does, for pvtol mocap-bridge)")
+    p.add_argument("--mocap", choices=("zenoh", "natnet", "qtm"), default=None,
+                   help="mocap transport: zenoh (native poses, default), natnet (streamed as OptiTrack Motive "
+                        "does) or qtm (served as Qualisys QTM does), for pvtol mocap-bridge")
     p.add_argument("--natnet-port", type=int, metavar="N", help="NatNet command port (default 1510)")
     p.add_argument("--natnet-multicast", action="store_true", help="stream NatNet multicast (default unicast)")
+    p.add_argument("--qtm-port", type=int, metavar="N", help="QTM base port (default 22222: RT port 22223)")
     p.add_argument("--physics-rate", type=float, metavar="HZ", help="physics steps per simulated second (default 1000)")
     p.add_argument("--lockstep", action="store_true", help="lockstep with the offboard loop (docs/contracts.md)")
     p.add_argument(
@@ -52,7 +55,9 @@ def add_parser(subparsers) -> None:
         "--require-signing", action="store_true",
         help="with a key, drop unsigned, badly signed and replayed frames (counted)",
     )
-    p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (see the README)")
+    add_foxglove_argument(p, "the published mocap poses and the true pose")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="TOML configuration (every key: docs/reference/configuration.md)")
     p.add_argument("--log-level", choices=_LEVELS, default="info")
     p.add_argument("--json", action="store_true", help="print the run statistics as JSON on exit")
     p.set_defaults(func=handler)
@@ -96,6 +101,8 @@ def build_config(args: argparse.Namespace):
         mocap["natnet_port"] = args.natnet_port
     if args.natnet_multicast:
         mocap["natnet_multicast"] = True
+    if args.qtm_port is not None:
+        mocap["qtm_port"] = args.qtm_port
     if mocap:
         over["mocap"] = mocap
     if args.physics_rate is not None:
@@ -112,6 +119,11 @@ def handler(args: argparse.Namespace) -> int:
     from sim_bridge.vehicle_main import run
 
     cfg = build_config(args)
+    live = None
+    if args.foxglove is not None:
+        if not cfg.mocap.enabled:
+            raise ValueError("--foxglove shows the mocap stream and the true pose at its instants: drop --no-mocap")
+        live = open_live_view(args.foxglove, psi_line_rad=cfg.psi_line_rad)
     logging.basicConfig(level=getattr(logging, args.log_level.upper()), format="%(asctime)s %(name)s: %(message)s")
     stop = threading.Event()
 
@@ -121,8 +133,10 @@ def handler(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        stats = run(cfg, stop_event=stop)
+        stats = run(cfg, stop_event=stop, on_mocap=None if live is None else live.vehicle_tap(cfg.mocap.body))
     finally:
+        if live is not None:
+            live.close()
         for s, h in previous.items():
             signal.signal(s, h)
     if args.json:
