@@ -12,6 +12,8 @@ import re
 import struct
 from dataclasses import dataclass
 
+from interfaces.records import one_call_init
+
 VERSION = 1
 FLAG_TRACKED = 0x01
 _STRUCT = struct.Struct("<BBHIqq3d4d")
@@ -35,7 +37,8 @@ class PoseDecodeError(ValueError):
         self.reason = reason
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class PoseSample:
     seq: int
     t_capture_ns: int

@@ -35,9 +35,11 @@ import math
 from dataclasses import dataclass
 
 from controllers.types import Command
+from interfaces.records import one_call_init
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class PitchReference:
     """Output: ``theta_ref`` [rad] and ``thetadot_ref`` [rad/s]; ``limited`` when the tilt or rate limit acted."""
 

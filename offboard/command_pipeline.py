@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from controllers.registry import get as get_law
 from controllers.types import Command, PlanarState, Reference
 from interfaces.frames import body_rates_from_euler_rates
+from interfaces.records import one_call_init
 from offboard import autopilot_flavour as af
 from offboard.assist import (
     AlongLineDisturbance,
@@ -46,7 +47,8 @@ LAW_ERRORS = (ValueError, ZeroDivisionError, OverflowError)
 """What a law may raise on a hostile state; the tick then counts a NaN command instead of crashing the loop."""
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class PipelineOutput:
     """``setpoint`` is always sendable: a non-finite command gives the level, descending fallback instead.
     ``theta_sp`` [rad]: the pitch reference sent (``None`` for a non-finite command); ``law_error``: the law's

@@ -68,6 +68,7 @@ from dataclasses import dataclass
 from controllers.types import PlanarState
 from interfaces.config_schema import check, setting
 from interfaces.frames import euler_from_quat, planar_from_ned
+from interfaces.records import one_call_init
 
 ATTITUDE_SOURCES = ("mavlink", "mocap")
 
@@ -155,7 +156,8 @@ class ConstantVelocityKalman:
         return [p + v * dt for p, v in zip(self.pos, self.vel, strict=True)]
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class PlanarEstimate:
     """One estimate. ``state`` is the controllers' ``PlanarState``; the rest feeds the lateral/yaw regulators,
     the failsafes and the log.

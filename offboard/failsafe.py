@@ -32,6 +32,7 @@ import math
 from dataclasses import dataclass, field
 
 from interfaces.config_schema import check, setting
+from interfaces.records import one_call_init
 from offboard.setpoint import AttitudeSetpoint
 
 
@@ -144,7 +145,8 @@ class FailsafeConfig:
             raise ValueError(f"geofence must be a Geofence, got {self.geofence!r}")
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class FailsafeSnapshot:
     """What the checks look at, all times on the loop clock [s] (``None``: never received).
 

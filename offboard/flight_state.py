@@ -43,6 +43,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from interfaces.config_schema import check, setting
+from interfaces.records import one_call_init
 
 
 class FlightState(enum.Enum):
@@ -89,7 +90,8 @@ _PREFLIGHT = frozenset({FlightState.STREAM_IDLE, FlightState.ARMING, FlightState
 _WHO_FLIES = {FlightState.PILOT_OVERRIDE: "pilot", FlightState.FAILSAFE_LAND: "autopilot's LAND"}
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class FlightInputs:
     """Snapshot of what the transition function may look at (built by the loop each tick).
 

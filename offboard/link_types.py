@@ -11,6 +11,7 @@ from dataclasses import dataclass, fields
 from operator import attrgetter
 
 from interfaces.mavlink import mavlink
+from interfaces.records import one_call_init
 
 # --------------------------------------------------------------------------------------------------- errors
 
@@ -42,7 +43,8 @@ class SetpointError(LinkError, ValueError):
 # --------------------------------------------------------------------------------------------------- records
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class Attitude:
     """Newest ATTITUDE [rad, rad/s] with its local receive time ``t_rx`` [s, link clock].
 
@@ -62,7 +64,8 @@ class Attitude:
     lk_pose_seq_time_boot_ms: int | None = None
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class AttitudeQuaternion:
     """Newest ATTITUDE_QUATERNION: ``q_frd_ned`` (w, x, y, z), body rates [rad/s]."""
 
@@ -74,7 +77,8 @@ class AttitudeQuaternion:
     t_rx: float
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class LocalPosition:
     """Newest LOCAL_POSITION_NED [m, m/s]."""
 
@@ -91,7 +95,8 @@ class StatusText:
     t_rx: float
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class HeartbeatRecord:
     autopilot: int
     vehicle_type: int
@@ -105,7 +110,8 @@ class HeartbeatRecord:
     t_rx: float
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class ExtendedStateRecord:
     landed_state: int
     vtol_state: int

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 from interfaces.config_schema import check, setting
 from interfaces.frames import Quat, quat_from_euler
+from interfaces.records import one_call_init
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +83,8 @@ def roll_compensated_force(u1: float, roll: float) -> float:
     return u1 / math.cos(roll)
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class LongitudinalAttitude:
     """The composed attitude: angles [rad], the quaternion (w, x, y, z) FRD->NED, and whether the tilt was limited."""
 

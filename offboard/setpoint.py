@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 from interfaces.frames import quat_from_euler, quat_normalize
+from interfaces.records import one_call_init
 
 TYPE_MASK_BODY_ROLL_RATE_IGNORE = 1
 TYPE_MASK_BODY_PITCH_RATE_IGNORE = 2
@@ -58,7 +59,8 @@ def _finite_tuple(name: str, values, n: int) -> tuple[float, ...]:
     return out
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class AttitudeSetpoint:
     """One SET_ATTITUDE_TARGET worth of setpoint; see the module docstring.
 

@@ -18,8 +18,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from interfaces.records import one_call_init
 
-@dataclass(frozen=True, slots=True)
+
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class ThrustResult:
     """``thrust`` (sent), ``unclamped`` (before the clamp), ``clamp``: -1 low, 0 none, +1 high."""
 

@@ -13,11 +13,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from interfaces.records import one_call_init
+
 if TYPE_CHECKING:
     from offboard.protocols import LockstepLink, PoseInput
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class Tick:
     """``t``: loop time [s] (monotonic, or the vehicle's sim time in lockstep); ``dt``: measured since the previous
     tick, clamped to the configured range; ``dt_raw``: unclamped; ``late_s``: how far past its deadline the tick
