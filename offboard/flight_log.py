@@ -110,10 +110,15 @@ def _finite_only(obj):
     return obj
 
 
+_STRICT_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False, default=_json_default)
+"""What ``json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default)`` builds on every call (one
+record a tick: built once instead; ``encode`` keeps no state between calls, so the writer thread may share it)."""
+
+
 def encode_json(obj) -> bytes:
     """Compact strict JSON; NaN/inf become null."""
     try:
-        return json.dumps(obj, separators=(",", ":"), allow_nan=False, default=_json_default).encode()
+        return _STRICT_ENCODER.encode(obj).encode()
     except ValueError:
         plain = json.loads(json.dumps(obj, default=_json_default))
         return json.dumps(_finite_only(plain), separators=(",", ":"), allow_nan=False).encode()
