@@ -213,6 +213,8 @@ class MavlinkLink:
                                    heartbeat_timeout_s=float(heartbeat_timeout_s), statustext_depth=statustext_depth)
         self._sender = Sender(transport, self._c, wire_clock_ns, source_system=source_system,
                               source_component=source_component)
+        self._sp_msg = mavlink.MAVLink_set_attitude_target_message(0, target_system, target_component, 0,
+                                                                   (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.0)
         self.reader = Reader(transport, self._c, self._deliver, target=self._target, source=self._source,
                              require_signing=require_signing, heartbeat_period_s=1.0 / heartbeat_rate_hz,
                              send_heartbeat=self.send_heartbeat, timesync_period_s=timesync_period_s,
@@ -360,10 +362,14 @@ class MavlinkLink:
             )
         if time_boot_ms is None:
             time_boot_ms = int((self._clock() - self._t0) * 1000.0)
-        msg = mavlink.MAVLink_set_attitude_target_message(
-            time_boot_ms & 0xFFFFFFFF, self._target[0], self._target[1], mask, (w, x, y, z), p, q, r, thrust,
-        )
-        t = self._sender.send(msg)
+        # One message object, refilled under the sender's (re-entrant) lock: pymavlink packs from its fields, and
+        # building a new one (its header object and a dozen attributes) was a visible share of a tick.
+        msg = self._sp_msg
+        with self._sender.lock:
+            msg.time_boot_ms = time_boot_ms & 0xFFFFFFFF
+            msg.type_mask, msg.q, msg.thrust = mask, (w, x, y, z), thrust
+            msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate = p, q, r
+            t = self._sender.send(msg)
         self._c.setpoints_sent += 1
         return t
 
