@@ -19,13 +19,13 @@ Per autopilot (``flavour``), because the real ones differ (issue 10):
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
 from controllers.registry import get as get_law
-from controllers.types import Command, Reference
+from controllers.types import Command, PlanarState, Reference
 from interfaces.frames import body_rates_from_euler_rates
+from interfaces.records import one_call_init
 from offboard import autopilot_flavour as af
 from offboard.assist import (
     AlongLineDisturbance,
@@ -47,7 +47,8 @@ LAW_ERRORS = (ValueError, ZeroDivisionError, OverflowError)
 """What a law may raise on a hostile state; the tick then counts a NaN command instead of crashing the loop."""
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class PipelineOutput:
     """``setpoint`` is always sendable: a non-finite command gives the level, descending fallback instead.
     ``theta_sp`` [rad]: the pitch reference sent (``None`` for a non-finite command); ``law_error``: the law's
@@ -178,8 +179,10 @@ class CommandPipeline:
         thetadot = est.state.thetadot - offset_rate
         if self.rate_observer is not None and self._rate_commanded is not None:
             thetadot = self.rate_observer.update(dt, thetadot, self._rate_commanded)
-        state = est.state if offset == 0.0 and thetadot == est.state.thetadot else dataclasses.replace(
-            est.state, theta=est.state.theta - offset, thetadot=thetadot)
+        s = est.state
+        # built directly, not with dataclasses.replace (which looks the fields up by name): once per tick
+        state = s if offset == 0.0 and thetadot == s.thetadot else PlanarState(
+            s.x, s.xdot, s.z, s.zdot, s.theta - offset, thetadot)
         try:
             cmd = law.compute(t_phase, state, ref, params)
         except LAW_ERRORS as exc:

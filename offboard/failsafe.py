@@ -32,6 +32,7 @@ import math
 from dataclasses import dataclass, field
 
 from interfaces.config_schema import check, setting
+from interfaces.records import one_call_init
 from offboard.setpoint import AttitudeSetpoint
 
 
@@ -109,8 +110,9 @@ class Geofence:
 
     def violation(self, x: float, y: float, z: float) -> str | None:
         """``None`` inside the box, else which bound is crossed."""
-        for axis, v in (("x", x), ("y", y), ("z", z)):
-            lo, hi = getattr(self, f"{axis}_min_m"), getattr(self, f"{axis}_max_m")
+        # bounds read directly, not by f-string name: this runs every tick of a flight
+        for axis, v, lo, hi in (("x", x, self.x_min_m, self.x_max_m), ("y", y, self.y_min_m, self.y_max_m),
+                                ("z", z, self.z_min_m, self.z_max_m)):
             if not v >= lo:  # also catches NaN
                 return f"{axis} = {v:.3f} m < {axis}_min_m = {lo} m"
             if v > hi:
@@ -143,7 +145,8 @@ class FailsafeConfig:
             raise ValueError(f"geofence must be a Geofence, got {self.geofence!r}")
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class FailsafeSnapshot:
     """What the checks look at, all times on the loop clock [s] (``None``: never received).
 

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 from interfaces.config_schema import check, setting
 from interfaces.frames import Quat, quat_from_euler
+from interfaces.records import one_call_init
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +83,8 @@ def roll_compensated_force(u1: float, roll: float) -> float:
     return u1 / math.cos(roll)
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class LongitudinalAttitude:
     """The composed attitude: angles [rad], the quaternion (w, x, y, z) FRD->NED, and whether the tilt was limited."""
 
@@ -99,7 +101,7 @@ def compose_attitude(theta_ref: float, y_lat: float, y_lat_dot: float, psi_line:
     mocap's), pitch = ``theta_ref``, yaw = ``psi_line + yaw_offset``, combined tilt limit, then
     ``quat_from_euler``."""
     values = (theta_ref, y_lat, y_lat_dot, psi_line, yaw_offset, roll_offset)
-    if not all(math.isfinite(v) for v in values):
+    if not all(map(math.isfinite, values)):
         raise ValueError(f"compose_attitude needs finite inputs, got {values!r}")
     roll = roll_setpoint(y_lat, y_lat_dot, gains) + roll_offset
     roll, pitch, limited = limit_combined_tilt(roll, theta_ref, tilt_max)

@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass
 
 from interfaces.frames import quat_from_euler, quat_normalize
+from interfaces.records import one_call_init
 
 TYPE_MASK_BODY_ROLL_RATE_IGNORE = 1
 TYPE_MASK_BODY_PITCH_RATE_IGNORE = 2
@@ -48,17 +49,18 @@ Rates = tuple[float, float, float]
 
 def _finite_tuple(name: str, values, n: int) -> tuple[float, ...]:
     try:
-        out = tuple(float(v) for v in values)
+        out = tuple(map(float, values))
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a sequence of {n} numbers, got {values!r}") from None
     if len(out) != n:
         raise ValueError(f"{name} must have {n} components, got {len(out)}")
-    if not all(math.isfinite(v) for v in out):
+    if not all(map(math.isfinite, out)):
         raise ValueError(f"{name} must be finite, got {out!r}")
     return out
 
 
-@dataclass(frozen=True, slots=True)
+@one_call_init  # built every tick (interfaces.records)
+@dataclass(frozen=True)
 class AttitudeSetpoint:
     """One SET_ATTITUDE_TARGET worth of setpoint; see the module docstring.
 
@@ -74,7 +76,8 @@ class AttitudeSetpoint:
 
     def __post_init__(self) -> None:
         q = _finite_tuple("q_frd_ned", self.q_frd_ned, 4)
-        norm = math.sqrt(sum(c * c for c in q))
+        w, x, y, z = q
+        norm = math.sqrt(w * w + x * x + y * y + z * z)  # the sum() of the squares, in the same order
         if abs(norm - 1.0) > UNIT_QUATERNION_TOLERANCE:
             raise ValueError(f"q_frd_ned must be a unit quaternion, got |q| = {norm!r}")
         object.__setattr__(self, "q_frd_ned", q)
