@@ -1,5 +1,11 @@
 """End-to-end flights: the simulated vehicle as its own process, the offboard loop in this one, real UDP MAVLink and
-real Zenoh on loopback, lockstep unless a test is about timing."""
+real Zenoh on loopback, lockstep unless a test is about timing.
+
+A test whose claim is about a law's behaviour or metrics, not about the sockets, flies ``transport="memory"``: the
+same lockstep flight with both wires in memory (``tools.memory_flight``), the vehicle on a thread of this process.
+It is the UDP + Zenoh flight bit for bit (tests/tools/test_memory_flight.py proves it for every law on both
+flavours), costs a fraction of the CPU (one process instead of two, no sockets to poll), and cannot leave lockstep on
+a loaded machine."""
 
 from __future__ import annotations
 
@@ -10,7 +16,7 @@ import pytest
 
 from offboard.config import OffboardConfig
 from offboard.flight_log import read_flight_log
-from tests.conftest import POSE_TIMEOUT_S
+from tests.conftest import POSE_TIMEOUT_S, fly_demo_in_memory
 from tools.demo import fly_demo, signals
 
 
@@ -27,15 +33,21 @@ def check_log(result) -> None:
 @pytest.fixture
 def fly(tmp_path):
     def _fly(controller="hsc", *, autopilot="px4", params="sim", vehicle=None, base=None, mission=None,
-             lockstep=True, max_duration_s=200.0, on_status=None, **top):
+             lockstep=True, max_duration_s=200.0, on_status=None, transport="udp", **top):
         cfg = base if base is not None else OffboardConfig()
         if lockstep and "lockstep" not in (vehicle or {}):
             cfg = replace(cfg, lockstep_pose_timeout_s=POSE_TIMEOUT_S)
         if top:
             cfg = replace(cfg, **top)
-        result, summary = fly_demo(controller, autopilot=autopilot, params=params, lockstep=lockstep,
-                                   out_dir=tmp_path, vehicle_overrides=vehicle, base=cfg, mission=mission,
-                                   max_duration_s=max_duration_s, on_status=on_status)
+        if transport == "memory":
+            assert lockstep and on_status is None, "an in-memory flight is a lockstep flight without status calls"
+            result, summary = fly_demo_in_memory(controller, autopilot=autopilot, params=params, out_dir=tmp_path,
+                                                 vehicle_overrides=vehicle, base=cfg, mission=mission,
+                                                 max_duration_s=max_duration_s)
+        else:
+            result, summary = fly_demo(controller, autopilot=autopilot, params=params, lockstep=lockstep,
+                                       out_dir=tmp_path, vehicle_overrides=vehicle, base=cfg, mission=mission,
+                                       max_duration_s=max_duration_s, on_status=on_status)
         check_log(result)
         return result, summary
 

@@ -1,4 +1,9 @@
-"""Each failsafe triggered against the simulated vehicle over real MAVLink + Zenoh, and the action seen on it."""
+"""Each failsafe triggered against the simulated vehicle, and the action seen on it.
+
+Over real MAVLink + Zenoh where the trigger or the action is on the wires: hostile poses from a third Zenoh peer, the
+mocap going silent or untracked (one flight per flavour), a second client on the vehicle's TCP port, signals and a
+killed process, the real-time ones. The loop's own failsafes on what it computes (geofence, tilt, thrust saturation,
+a NaN command) fly in memory (tests/e2e/conftest.py: the same lockstep flight bit for bit, a fraction of the CPU)."""
 
 from __future__ import annotations
 
@@ -30,6 +35,8 @@ from tests.conftest import free_tcp_port, free_udp_port
 from tools.demo import merge, to_toml, vehicle_process, vehicle_settings
 
 SHORT = SetpointMission([(0.0, 2.0, 1.0), (20.0, 4.0, 1.0)], 30.0, (-2.0, 1.0))
+ONE_STEP = SetpointMission([(0.0, 2.0, 1.0)], 10.0, (-2.0, 1.0))
+"""SHORT's first segment: take-off, a 4 m step and its settling, landing."""
 
 
 def kinds(result) -> set[str]:
@@ -104,8 +111,10 @@ def test_hostile_poses_are_rejected_and_the_flight_completes(fly, monkeypatch):
 
     try:
         # NS: Eq. 9 holds the altitude within ~1 cm on the realistic vehicle, so a junk pose reaching the estimate
-        # would show (the HSC's own altitude wanders by 7 cm there).
-        result, summary = fly("ns", mission=SHORT, on_status=on_status)
+        # would show (the HSC's own altitude wanders by 7 cm there). One segment: junk payloads arrive from
+        # take-off to landing (every ~3 ms of wall time, each kind), so every check rejects many; a second segment
+        # would add only CPU.
+        result, summary = fly("ns", mission=ONE_STEP, on_status=on_status)
     finally:
         if "inj" in holder:
             holder["inj"].__exit__(None, None, None)
@@ -203,7 +212,7 @@ def test_heartbeat_lost_lands(tmp_path):
 def test_geofence_breach_lands(fly):
     base = OffboardConfig()
     base = replace(base, failsafe=replace(base.failsafe, geofence=Geofence(x_max_m=3.0)))
-    result, summary = fly("hsc", mission=SHORT, base=base)
+    result, summary = fly("hsc", mission=SHORT, base=base, transport="memory")
     assert result.outcome == "failsafe", summary
     assert kinds(result) == {"geofence"}
     breach = next(f for f in result.failsafes if f["kind"] == "geofence")
@@ -218,7 +227,7 @@ def test_tilt_beyond_the_limit_lands(fly):
     base = OffboardConfig()
     base = replace(base, attitude=replace(base.attitude, torque_setpoint="attitude"),
                    failsafe=replace(base.failsafe, tilt_limit_deg=36.0))
-    result, summary = fly("nlb", mission=SHORT, base=base)
+    result, summary = fly("nlb", mission=SHORT, base=base, transport="memory")
     assert result.outcome == "failsafe", summary
     assert [f["kind"] for f in result.failsafes][0] == "tilt"
     assert "36.0 deg" in result.failsafes[0]["detail"]
@@ -230,7 +239,7 @@ def test_thrust_saturated_too_long_lands(fly):
     # NS: its classical altitude loop (Eq. 9) keeps raising u1 with the error; the HSC's u1 is bounded by design
     # (sigma1_z + sigma2_z above g, thrust <= 0.52 here), so it could not saturate.
     base = replace(OffboardConfig(), thrust=ThrustConfig(thrust_max=0.6))
-    result, summary = fly("ns", mission=SHORT, base=base,
+    result, summary = fly("ns", mission=SHORT, base=base, transport="memory",
                           vehicle={"airframe": {"hover_thrust": 0.65}, "params": [["MPC_THR_HOVER", 0.5]]})
     assert result.outcome == "failsafe", summary
     assert "thrust_saturated" in kinds(result)
@@ -269,7 +278,7 @@ def test_nan_command_is_never_sent_and_lands(fly, monkeypatch):
     from types import MappingProxyType
 
     monkeypatch.setattr(registry, "LAWS", MappingProxyType({**registry.LAWS, "nan_after": NanAfter()}))
-    result, summary = fly("nan_after", mission=SHORT)
+    result, summary = fly("nan_after", mission=SHORT, transport="memory")
     assert result.outcome == "failsafe", summary
     assert "command_nonfinite" in kinds(result)
     log = read_flight_log(result.log_path)

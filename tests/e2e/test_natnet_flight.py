@@ -12,7 +12,8 @@ from tests.conftest import free_udp_port
 from tools.mocap_bridge.config import BodySpec, MocapBridgeConfig
 from tools.mocap_bridge.run import run as bridge_run
 
-SHORT = SetpointMission([(0.0, 2.0, 1.0), (20.0, 4.0, 1.0)], 30.0, (-2.0, 1.0))
+SHORT = SetpointMission([(0.0, 2.0, 1.0)], 10.0, (-2.0, 1.0))
+"""Take-off, a 4 m step, landing: every phase of a flight on NatNet poses (a second segment added only frames)."""
 
 
 class BridgeThread:
@@ -65,7 +66,7 @@ def test_loopback_flight_through_natnet_emulator_and_bridge(fly, monkeypatch, mu
     assert result.outcome == "completed", summary
     body = bridge.result["bodies"]["pvtol"]
     assert body["lost"] == 0 and body["late"] == 0 and body["restarts"] == 0, body
-    assert body["published"] > 30 * 100  # 120 Hz over the 30 s mission and the take-off
+    assert body["published"] > 10 * 100  # 120 Hz over the 10 s mission and the take-off
     assert bridge.result["source"]["decode_errors"] == {}
     # every pose the vehicle announced arrived through NatNet before the loop ticked on it
     assert result.counters["lockstep_pose_waits_failed"] == 0, result.counters

@@ -1,5 +1,9 @@
-"""Each law flies the paper mission over MAVLink and Zenoh (both autopilot flavours among them), and reaches its
-set-points."""
+"""Each law flies the paper mission against the simulated vehicle (both autopilot flavours among them), and reaches
+its set-points.
+
+The missions fly in memory (tests/e2e/conftest.py: the UDP + Zenoh flight bit for bit, at a fraction of the CPU):
+their claims are the laws' tracking, not the wires. The lockstep determinism and the mocap forwarding fly over real
+UDP and Zenoh."""
 
 from __future__ import annotations
 
@@ -16,7 +20,7 @@ from tests.e2e.conftest import segment_end_errors
 @pytest.mark.parametrize(("controller", "autopilot"),
                          [("nlb", "px4"), ("ns", "ardupilot"), ("hsc", "px4"), ("hsc", "ardupilot")])
 def test_law_flies_paper_mission(fly, controller, autopilot):
-    result, summary = fly(controller, autopilot=autopilot)
+    result, summary = fly(controller, autopilot=autopilot, transport="memory")
     assert result.outcome == "completed", summary
     assert summary["failsafes"] == []
     m = summary["metrics"]
@@ -50,7 +54,7 @@ def test_lb_paper_mission_converges(fly, autopilot):
     """LB's slowest pole is -k4 = -0.1 1/s: in 20 s segments it converges but cannot settle (as in `pvtol sim`).
     Not on PX4: against SIH's drag the slow law creeps (end errors 1.9, 0.9, 0.01 m; real PX4 SITL: x IAE 105-113
     against 89), which the real-SITL table of docs/results/real-autopilots.md reports."""
-    result, summary = fly("lb", autopilot=autopilot)
+    result, summary = fly("lb", autopilot=autopilot, transport="memory")
     assert result.outcome == "completed", summary
     errors = segment_end_errors(result)
     steps = [4.0, 2.0, 1.0]  # distance to each new set-point
@@ -62,7 +66,7 @@ def test_lb_reaches_every_setpoint_with_time(fly):
     every set-point of the paper's mission (on the ArduPilot vehicle: PX4 SIH's drag, compensated through the
     attitude loop's lag, leaves the slow law 6-13 cm short after 50 s)."""
     mission = SetpointMission([(0.0, 2.0, 1.0), (50.0, 4.0, 1.0), (100.0, 5.0, 1.0)], 150.0, (-2.0, 1.0))
-    result, summary = fly("lb", autopilot="ardupilot", mission=mission, max_duration_s=230.0)
+    result, summary = fly("lb", autopilot="ardupilot", mission=mission, max_duration_s=230.0, transport="memory")
     assert result.outcome == "completed", summary
     assert max(segment_end_errors(result, (0.0, 50.0, 100.0))) < 0.05
     assert all(s is not None for s in summary["metrics"]["settling_time_s"])

@@ -1,4 +1,5 @@
-"""A flight over MAVLink + Zenoh against `pvtol sim --control-rate 250` on the same scenario.
+"""A flight against the simulated vehicle against `pvtol sim --control-rate 250` on the same scenario (in memory:
+the UDP + Zenoh flight bit for bit, tests/tools/test_memory_flight.py; the claim is the metrics, not the wires).
 
 The vehicle is configured so its attitude loop is Eq. 64's PD (k_theta = P_att * P_rate = 2 * 8 = 16, k_thetadot =
 P_rate = 8) with ideal actuators. The one thing an attitude+thrust setpoint cannot carry is Eq. 64's thetadot_d
@@ -43,7 +44,7 @@ class _NoFeedForward:
 
 
 def test_hsc_flight_matches_sim(fly):
-    result, summary = fly("hsc", vehicle=MATCHED_VEHICLE)
+    result, summary = fly("hsc", vehicle=MATCHED_VEHICLE, transport="memory")
     assert result.outcome == "completed"
     flown = summary["metrics"]
     sim = scenario_metrics(run_scenario(_NoFeedForward(), control_rate_hz=250).signals())

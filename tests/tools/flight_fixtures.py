@@ -1,11 +1,13 @@
 """Real demo flights for the offline-replay and report tests, flown once per test session.
 
-Three short lockstep flights on the simulated PX4 vehicle (``tools.demo.fly_demo``: the vehicle in its own process,
-UDP MAVLink and Zenoh on loopback): the HSC (an attitude law) and LB (a torque law, which goes through the
-torque -> attitude integrator), both as ``pvtol fly`` flies them (take-off controller, hover-thrust learning,
-disturbance observer and attitude alignment: ``offboard.assist``), and LB paper-exact (``"lb-paper"``: the law
-alone, what a mocap-only replay can reproduce). The test modules share them through ``demo_flights`` (a session
-cache, so the flights are flown once however many modules ask).
+Three short lockstep flights on the simulated PX4 vehicle, ``tools.demo.fly_demo``'s flights in memory
+(``tests.conftest.fly_demo_in_memory``: the UDP + Zenoh flight bit for bit; these tests replay and report logs, and
+over sockets a loaded machine could make a flight leave lockstep and abort, erroring every test of the group): the
+HSC (an attitude law) and LB (a torque law, which goes through the torque -> attitude integrator), both as ``pvtol
+fly`` flies them (take-off controller, hover-thrust learning, disturbance observer and attitude alignment:
+``offboard.assist``), and LB paper-exact (``"lb-paper"``: the law alone, what a mocap-only replay can reproduce).
+The test modules share them through ``demo_flights`` (a session cache, so the flights are flown once however many
+modules ask).
 """
 
 from __future__ import annotations
@@ -39,14 +41,14 @@ def _fly(name: str, out: Path) -> Flight:
     from dataclasses import replace
 
     from offboard.config import OffboardConfig
-    from tests.conftest import POSE_TIMEOUT_S
-    from tools.demo import fly_demo
+    from tests.conftest import POSE_TIMEOUT_S, fly_demo_in_memory
 
     law, _, variant = name.partition("-")
     base = replace(OffboardConfig(), lockstep_pose_timeout_s=POSE_TIMEOUT_S)
     if variant == "paper":
         base = replace(base, assist=replace(base.assist, enabled=False))
-    result, summary = fly_demo(law, out_dir=out / name, mission=short_mission(), max_duration_s=120.0, base=base)
+    result, summary = fly_demo_in_memory(law, out_dir=out / name, mission=short_mission(), max_duration_s=120.0,
+                                         base=base)
     assert result.outcome == "completed", summary
     return Flight(law, Path(result.log_path), result, summary)
 

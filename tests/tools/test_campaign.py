@@ -78,20 +78,31 @@ _KILLABLE = textwrap.dedent("""
     import sys
     from offboard.missions import SetpointMission
     from tools.campaign import Campaign, run_campaign
-    c = Campaign(("ns", "hsc"), kind="monte_carlo", n=4, seed=5,
+    c = Campaign(("ns", "hsc"), kind="monte_carlo", n=2, seed=5,
                  mission=SetpointMission([(0.0, -1.0, 1.0)], 2.0, (-2.0, 1.0)))
     run_campaign(c, out_dir=sys.argv[1], results_path=sys.argv[2], inline=True, progress=False)
 """)
 
 
-def test_a_campaign_killed_midway_resumes_without_redoing_or_losing_a_flight(tmp_path):
+@pytest.fixture(scope="module")
+def one_process(tmp_path_factory):
+    """The 2-draw campaign (4 flights) flown in one process, the reference the resumed and the Dask runs must equal
+    (flown once for the module: a campaign's rows are a function of its spec). Its tests are one xdist_group, so
+    they share it in one worker (the two Dask tests keep both cores busy with their own two workers anyway)."""
+    return run_campaign(_mc(2), out_dir=tmp_path_factory.mktemp("one_process"), inline=True, progress=False)
+
+
+@pytest.mark.xdist_group("campaign")
+def test_a_campaign_killed_midway_resumes_without_redoing_or_losing_a_flight(tmp_path, one_process):
+    """The smallest campaign with rows on both sides of the kill: 2 draws x 2 laws, killed after 2 rows (one
+    flight in the air), so 2 are resumed and 2 flown (the one cut short among them)."""
     results = tmp_path / "results.jsonl"
     proc = subprocess.Popen([sys.executable, "-c", _KILLABLE, str(tmp_path), str(results)], cwd=REPO,
                             env={**os.environ, "PYTHONPATH": str(REPO)})
     try:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline and proc.poll() is None:
-            if results.exists() and len(results.read_text().splitlines()) >= 1 + 3:  # the header and 3 rows
+            if results.exists() and len(results.read_text().splitlines()) >= 1 + 2:  # the header and 2 rows
                 break
             time.sleep(0.05)
         assert proc.poll() is None, "the campaign ended before it could be killed"
@@ -101,34 +112,37 @@ def test_a_campaign_killed_midway_resumes_without_redoing_or_losing_a_flight(tmp
         if proc.poll() is None:
             proc.kill()
     before = [json.loads(line) for line in results.read_text().splitlines()[1:] if line.endswith("}")]
-    assert 3 <= len(before) < 8
-    campaign = _mc(4)
+    assert 2 <= len(before) < 4
+    campaign = _mc(2)
     run = run_campaign(campaign, out_dir=tmp_path, results_path=results, inline=True, progress=False)
-    assert run.resumed == len(before) and run.flown == 8 - len(before)  # nothing flown twice
+    assert run.resumed == len(before) and run.flown == 4 - len(before)  # nothing flown twice
     assert [r["id"] for r in run.rows] == [t["id"] for t in campaign.tasks()]  # nothing lost, in task order
     ids = [json.loads(line)["id"] for line in results.read_text().splitlines()[1:]]
     assert sorted(ids) == sorted(t["id"] for t in campaign.tasks())  # each flight's row exactly once
+    assert _facts(run.rows) == _facts(one_process.rows)  # the resumed campaign is the uninterrupted one
     again = run_campaign(campaign, out_dir=tmp_path, results_path=results, inline=True, progress=False)
     assert again.flown == 0 and _facts(again.rows) == _facts(run.rows)
 
 
 # ------------------------------------------------------------------------------------------------ Dask
 @pytest.mark.slow
-def test_two_worker_local_cluster_flies_what_one_process_flies(tmp_path):
-    campaign = _mc(3)
-    dask_run = run_campaign(campaign, out_dir=tmp_path / "dask", workers=2, progress=False)
-    assert dask_run.workers == 2 and dask_run.flown == 6
+@pytest.mark.xdist_group("campaign")
+def test_two_worker_local_cluster_flies_what_one_process_flies(tmp_path, one_process):
+    dask_run = run_campaign(_mc(2), out_dir=tmp_path / "dask", workers=2, progress=False)
+    assert dask_run.workers == 2 and dask_run.flown == 4
     assert {r["worker"] for r in dask_run.rows} == {"0", "1"}  # both workers flew
-    here = run_campaign(campaign, out_dir=tmp_path / "here", inline=True, progress=False)
-    assert _facts(dask_run.rows) == _facts(here.rows)  # seeded draws: the same flights wherever they fly
+    assert _facts(dask_run.rows) == _facts(one_process.rows)  # seeded draws: the same flights wherever they fly
     assert all(Path(r["log"]).exists() for r in dask_run.rows)
 
 
 @pytest.mark.slow
-def test_socket_flights_on_two_workers_use_their_own_ports_and_fly_as_in_memory(tmp_path):
+@pytest.mark.xdist_group("campaign")
+def test_socket_flights_on_two_workers_use_their_own_ports_and_fly_as_in_memory(tmp_path, one_process):
     """Two UDP + Zenoh flights at a time, one per worker: each worker's ports come from its own block, and each
-    flight is still the in-memory flight bit for bit (no crosstalk between the two on loopback)."""
-    udp = run_campaign(_mc(2, transport="udp"), out_dir=tmp_path / "udp", workers=2, progress=False)
+    flight is still the in-memory flight bit for bit (no crosstalk between the two on loopback). One draw (2
+    flights, one per idle worker) is enough; its in-memory flights are the reference campaign's first draw (the
+    draws of a seed do not depend on how many follow)."""
+    udp = run_campaign(_mc(1, transport="udp"), out_dir=tmp_path / "udp", workers=2, progress=False)
     blocks = {r["worker"]: PortBlock(int(r["worker"])) for r in udp.rows}
     assert len(blocks) == 2
     for r in udp.rows:
@@ -136,12 +150,16 @@ def test_socket_flights_on_two_workers_use_their_own_ports_and_fly_as_in_memory(
         assert all(p in blocks[r["worker"]] for p in ports.values())
         other = blocks[next(w for w in blocks if w != r["worker"])]
         assert not any(p in other for p in ports.values())
-    mem = run_campaign(_mc(2), out_dir=tmp_path / "mem", inline=True, progress=False)
-    assert _facts(udp.rows) == _facts(mem.rows)
+    assert _facts(udp.rows) == _facts(one_process.rows[:2])
 
 
 # ------------------------------------------------------------------------------------------------ CLI
-def test_cli_replay_draw_reproduces_the_campaigns_row(tmp_path, capsys):
+def test_cli_replay_draw_reproduces_the_campaigns_row(tmp_path, capsys, monkeypatch):
+    # The claim is the replay, not the mission: --quick's 20 s mission replaced by SHORT (inline, so both the
+    # campaign and the replay fly it here), half the sim time of each of the three flights.
+    import tools.fault_flight
+
+    monkeypatch.setattr(tools.fault_flight, "build_mission", lambda quick: SHORT)
     args = ["faults", "--controller", "ns", "--faults", "nominal,mocap-latency-20ms", "--quick", "--inline",
             "--out", str(tmp_path), "--json", "--no-progress"]
     assert cli_main(args) == 0

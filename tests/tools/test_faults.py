@@ -1,4 +1,8 @@
-"""Fault injection: the lossy UDP relay (real sockets) and faulted lockstep flights through ``tools.faults``."""
+"""Fault injection: the lossy UDP relay (real sockets) and faulted lockstep flights through ``tools.faults``.
+
+The relay's faults and the reboot fly over UDP + Zenoh (the relay and a vehicle that goes silent are socket
+matters); the vehicle-side faults (mocap dropout, a heavier vehicle) fly in memory, the same flight bit for bit
+(tests/tools/test_memory_flight.py) at a fraction of the CPU."""
 
 from __future__ import annotations
 
@@ -138,7 +142,8 @@ def test_ten_percent_mavlink_loss_both_ways_still_completes(tmp_path):
 
 
 def test_two_second_mocap_dropout_triggers_the_mocap_failsafe(tmp_path):
-    s = F.fly_faulted("lb", F.FAULTS["mocap-dropout-2s"], mission=_short(10.0), out_dir=tmp_path)
+    s = F.fly_faulted("lb", F.FAULTS["mocap-dropout-2s"], mission=_short(10.0), out_dir=tmp_path,
+                      transport="memory")
     assert s["outcome"] == "failsafe"
     assert "mocap_stale" in s["failsafes"]
 
@@ -153,7 +158,8 @@ def _paper_exact():
 def test_heavier_vehicle_gives_ns_a_steady_altitude_offset(tmp_path):
     # NS as published (paper-exact) has no integral action: the 20 % heavier vehicle hangs below the reference, so
     # far that the takeoff never reaches the mission start (the loop lands after takeoff_timeout_s).
-    s = F.fly_faulted("ns", F.FAULTS["mass+20%"], mission=_short(2.0), out_dir=tmp_path, base=_paper_exact())
+    s = F.fly_faulted("ns", F.FAULTS["mass+20%"], mission=_short(2.0), out_dir=tmp_path, base=_paper_exact(),
+                      transport="memory")
     assert s["outcome"] != "completed"
     assert "mission start not reached" in s["end_reason"]
     assert s["steady_z_error_m"] < -0.05
@@ -165,7 +171,8 @@ def test_hover_estimate_removes_the_heavier_vehicles_offset(tmp_path):
     # default [assist] includes it).
     base = _paper_exact()
     base = replace(base, thrust=replace(base.thrust, estimate_hover=True))
-    s = F.fly_faulted("ns", F.FAULTS["mass+20%"], mission=_short(2.0), out_dir=tmp_path, base=base)
+    s = F.fly_faulted("ns", F.FAULTS["mass+20%"], mission=_short(2.0), out_dir=tmp_path, base=base,
+                      transport="memory")
     assert s["outcome"] == "completed", s.get("end_reason")
     assert abs(s["steady_z_error_m"]) < 0.05  # it passed the 5 cm takeoff gate; without the estimate: 0.49 m
     from offboard.flight_log import read_flight_log
