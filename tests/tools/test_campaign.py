@@ -21,6 +21,10 @@ from tools.campaign_results import ResultsFile
 from tools.cli import main as cli_main
 
 REPO = Path(__file__).resolve().parents[2]
+HANG_GUARD_S = 1200.0
+"""How long a test waits for a campaign subprocess's rows before it gives up: a hang guard, not a timing bound.
+Rows come within seconds on a quiet machine; at load 20+ under ``nice`` a subprocess got 8 CPU s in 240 s and wrote
+no row, which failed the resume test that waited 240 s."""
 SHORT = SetpointMission([(0.0, -1.0, 1.0)], 2.0, (-2.0, 1.0))
 """Take-off, 2 s of mission, landing: ~16 s of sim time, ~2 s of CPU in memory."""
 
@@ -100,7 +104,7 @@ def test_a_campaign_killed_midway_resumes_without_redoing_or_losing_a_flight(tmp
     proc = subprocess.Popen([sys.executable, "-c", _KILLABLE, str(tmp_path), str(results)], cwd=REPO,
                             env={**os.environ, "PYTHONPATH": str(REPO)})
     try:
-        deadline = time.monotonic() + 240
+        deadline = time.monotonic() + HANG_GUARD_S
         while time.monotonic() < deadline and proc.poll() is None:
             if results.exists() and len(results.read_text().splitlines()) >= 1 + 2:  # the header and 2 rows
                 break
@@ -186,14 +190,14 @@ def test_sigterm_ends_a_cluster_campaign_cleanly(tmp_path):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
-        deadline = time.monotonic() + 240
+        deadline = time.monotonic() + HANG_GUARD_S
         while time.monotonic() < deadline and proc.poll() is None:
             if results.exists() and len(results.read_text().splitlines()) >= 2:
                 break
             time.sleep(0.1)
         assert proc.poll() is None
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(60) == 130, proc.stderr.read().decode()[-2000:]
+        assert proc.wait(300) == 130, proc.stderr.read().decode()[-2000:]  # a hang guard: the cluster's shutdown
     finally:
         if proc.poll() is None:
             proc.kill()
