@@ -89,7 +89,7 @@ class AssistConfig:
     """Command roll and pitch in the autopilot's attitude frame (``AttitudeAlignment``)."""
     attitude_alignment_tau_s: float = setting(0.2, gt=0)
     """Time constant of the attitude alignment."""
-    rate_bias_bandwidth_rad_s: float = setting(0.5, gt=0, le=50)
+    rate_bias_bandwidth_rad_s: float = setting(5.0, gt=0, le=50)
     """Bandwidth of the autopilot's pitch-rate bias observer against the mocap pitch (``AttitudeAlignment``). Above
     NS's own bandwidth (~1 rad/s) the observer also takes the low-frequency part of the gyro's noise off the rate
     the law sees and puts it back on the rate sent, which the autopilot's rate loop (flying that same noisy gyro)
@@ -266,7 +266,7 @@ class AttitudeAlignment:
     """
 
     def __init__(self, tau_s: float = 0.2, max_rate_rad_s: float = 0.3,
-                 max_offset_rad: float = math.radians(10.0), bias_bandwidth_rad_s: float = 0.5,
+                 max_offset_rad: float = math.radians(10.0), bias_bandwidth_rad_s: float = 5.0,
                  max_bias_rad_s: float = 0.05) -> None:
         self.tau_s = float(tau_s)
         self.max_rate = float(max_rate_rad_s)

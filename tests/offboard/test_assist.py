@@ -197,7 +197,7 @@ def test_alignment_finds_the_autopilots_pitch_rate_bias_against_the_mocap():
     import random
     rng = random.Random(1)
     bias, dt = 0.002, 0.004
-    a = AttitudeAlignment()
+    a = AttitudeAlignment(bias_bandwidth_rad_s=0.5)  # the slow observer: a constant bias to 0.3 mrad/s
     for k in range(int(20.0 / dt)):
         t = k * dt
         true_rate = 0.02 * math.cos(0.5 * t)
@@ -281,13 +281,13 @@ def test_paper_exact_runs_have_none_of_it():
 
 
 def test_rate_bias_bandwidth_reaches_the_alignment():
-    """``[assist] rate_bias_bandwidth_rad_s`` is the alignment's bias-observer bandwidth (default 0.5 rad/s)."""
+    """``[assist] rate_bias_bandwidth_rad_s`` is the alignment's bias-observer bandwidth (default 5 rad/s)."""
     from dataclasses import replace
 
     from offboard.command_pipeline import CommandPipeline
     from offboard.config import OffboardConfig
 
     cfg = OffboardConfig(controller="ns")
-    assert CommandPipeline(cfg, 0.5).alignment.bias_w == 0.5
-    cfg = replace(cfg, assist=replace(cfg.assist, rate_bias_bandwidth_rad_s=5.0))
     assert CommandPipeline(cfg, 0.5).alignment.bias_w == 5.0
+    cfg = replace(cfg, assist=replace(cfg.assist, rate_bias_bandwidth_rad_s=0.5))
+    assert CommandPipeline(cfg, 0.5).alignment.bias_w == 0.5
