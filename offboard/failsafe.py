@@ -7,7 +7,7 @@ Each check, and its action (``FailsafeAction``):
 | ``mocap_stale`` | no tracked, valid pose for > ``mocap_timeout_s`` (0.2 s), or none yet | LAND |
 | ``mocap_invalid`` | the state estimate is missing or non-finite | LAND |
 | ``attitude_stale`` | no ATTITUDE for > ``attitude_timeout_s`` (0.2 s) | LAND |
-| ``heartbeat_lost`` | no vehicle HEARTBEAT for > ``heartbeat_timeout_s`` (1.5 s) | LAND |
+| ``heartbeat_lost`` | no vehicle HEARTBEAT for > ``heartbeat_timeout_s`` (3 s) | LAND |
 | ``offboard_lost`` | vehicle out of offboard while we expect it (a pilot took over) | STOP_COMMANDING |
 | ``command_nonfinite`` | the law's command or the setpoint has NaN/inf | LAND |
 | ``geofence`` | planar position outside the ``Geofence`` box | LAND |
@@ -126,8 +126,11 @@ class FailsafeConfig:
     """mocap_stale: no tracked, valid pose for longer than this (or none yet) -> LAND."""
     attitude_timeout_s: float = setting(0.2, gt=0)
     """attitude_stale: no ATTITUDE for longer than this -> LAND."""
-    heartbeat_timeout_s: float = setting(1.5, gt=0)
-    """heartbeat_lost: no vehicle HEARTBEAT for longer than this -> LAND."""
+    heartbeat_timeout_s: float = setting(3.0, gt=0)
+    """heartbeat_lost: no vehicle HEARTBEAT for longer than this -> LAND. Three of the autopilots' 1 Hz heartbeats:
+    one late or lost heartbeat is not a lost link (the MAVLink heartbeat protocol counts a system gone after four or
+    five missed on RF links; ATTITUDE at 50-250 Hz already catches a dead link within ``attitude_timeout_s``). At
+    1.5 s a single late heartbeat from real PX4 SIH landed two of ~12 flights mid-mission."""
     tilt_limit_deg: float = setting(60.0, gt=0, lt=90)
     """tilt: the *measured* tilt acos(cos roll cos pitch) above this -> LAND; above the setpoint limit
     ``attitude.tilt_max_deg``."""

@@ -160,7 +160,7 @@ def test_vehicle_reboot_in_real_time_is_attitude_stale_then_stop(fly):
 @pytest.mark.realtime  # a real-time flight: its timing is the wall clock's
 def test_heartbeat_lost_lands(tmp_path):
     """Real time; a relay between the vehicle and the loop starts dropping the vehicle's HEARTBEATs mid-mission (the
-    rest of the telemetry keeps flowing): heartbeat_lost after 1.5 s, and the autopilot is asked to LAND."""
+    rest of the telemetry keeps flowing): heartbeat_lost after 3 s, and the autopilot is asked to LAND."""
     from offboard.fly import run as fly_run
     from sim_bridge.udp_relay import LossyRelay
     from tools.demo import fly_config, wait_listening
@@ -189,9 +189,9 @@ def test_heartbeat_lost_lands(tmp_path):
     assert result.outcome == "failsafe"
     first = result.failsafes[0]
     assert first["kind"] == "heartbeat_lost", result.failsafes
-    # heartbeat_timeout_s (1.5 s) after the last one that got through, which came up to one 1 Hz period before the
+    # heartbeat_timeout_s (3 s) after the last one that got through, which came up to one 1 Hz period before the
     # block (and the machine may be loaded)
-    assert 0.4 < first["t"] - blocked["t"] < 2.8
+    assert 1.9 < first["t"] - blocked["t"] < 4.3
     # The mode is in the HEARTBEAT, which is blocked: the landing shows in the telemetry that still flows.
     log = read_flight_log(result.log_path)
     t_land = next(e["t"] for e in result.events if e["type"] == "state" and e["to"] == "failsafe_land")

@@ -42,7 +42,7 @@ def test_all_clear():
         ({"estimate_ok": False}, FailsafeKind.MOCAP_INVALID),
         ({"t_attitude_s": T - 0.3}, FailsafeKind.ATTITUDE_STALE),
         ({"t_attitude_s": None}, FailsafeKind.ATTITUDE_STALE),
-        ({"t_heartbeat_s": T - 2.0}, FailsafeKind.HEARTBEAT_LOST),
+        ({"t_heartbeat_s": T - 3.1}, FailsafeKind.HEARTBEAT_LOST),
         ({"in_offboard": False}, FailsafeKind.OFFBOARD_LOST),
         ({"command_finite": False}, FailsafeKind.COMMAND_NONFINITE),
         ({"position": (7.0, 0.0, 1.0)}, FailsafeKind.GEOFENCE),
@@ -63,6 +63,9 @@ def test_thresholds():
     assert _kinds(dataclasses.replace(OK, t_mocap_s=T - 0.1999)) == set()
     assert _kinds(dataclasses.replace(OK, t_mocap_s=T - 0.2001)) == {FailsafeKind.MOCAP_STALE}
     assert _kinds(dataclasses.replace(OK, roll=math.radians(44), pitch=math.radians(45))) == set()
+    # one or two late 1 Hz heartbeats are not a lost link; the third is (3 s)
+    assert _kinds(dataclasses.replace(OK, t_heartbeat_s=T - 2.9)) == set()
+    assert _kinds(dataclasses.replace(OK, t_heartbeat_s=T - 3.01)) == {FailsafeKind.HEARTBEAT_LOST}
     cfg = FailsafeConfig(mocap_timeout_s=0.05)
     assert _kinds(dataclasses.replace(OK, t_mocap_s=T - 0.06), monitor=FailsafeMonitor(cfg)) == {
         FailsafeKind.MOCAP_STALE}
