@@ -189,7 +189,8 @@ def test_vehicle_reboot_mid_flight_ends_in_a_crash_without_hanging(tmp_path):
     assert ended and abs(ended[0] - 13.0) < 0.02, s["transitions"]  # at the first tick of the new boot
     assert any("vehicle rebooted during mission" in tr for tr in s["transitions"]), s["transitions"]
     assert s["counters"]["vehicle_reboots"] == 1 and s["counters"]["lockstep_reboots"] == 1
-    assert time.monotonic() - t0 < 30.0
+    # a hang guard, not a speed bound: the end at 13.0 s of sim time is asserted above (43 s of wall at load 15)
+    assert time.monotonic() - t0 < 180.0
 
 
 def test_every_matrix_cell_and_monte_carlo_draw_is_a_valid_vehicle_config(tmp_path):
