@@ -4,7 +4,6 @@ order the suite's tests are handed to pytest-xdist's workers (the longest first)
 from __future__ import annotations
 
 import socket
-import time
 from pathlib import Path
 
 import pytest
@@ -63,52 +62,6 @@ def sessions(zenoh_endpoint):
     yield pub, sub
     sub.close()
     pub.close()
-
-
-VEHICLE_START_GUARD_S = 300.0
-"""How long a socket flight waits for its vehicle process's first datagram: a hang guard, not a timing bound."""
-
-
-def _wait_vehicle_datagram(proc, port: int, timeout_s: float = VEHICLE_START_GUARD_S) -> None:
-    # As tools.fault_flight does before a campaign's socket flight: the loop gives up on a lockstep vehicle that
-    # sends no sync within 3 x 2 s of its start, and at load 20+ (nice'd) a vehicle process's imports alone took
-    # longer: `vehicle_lost` at t = 0 with no tick, 8 UDP flights of tests/e2e in one run. The vehicle re-sends its
-    # first sync until answered, so what this probe eats is sent again once the loop has the port.
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", port))
-        probe.settimeout(0.2)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if proc.poll() is not None:
-                return  # tools.demo.wait_listening's own check names the vehicle's error
-            try:
-                probe.recvfrom(65535)
-                return
-            except TimeoutError:
-                continue
-    raise RuntimeError(f"simulated vehicle sent nothing within {timeout_s} s")
-
-
-@pytest.fixture
-def vehicle_up_first(monkeypatch):
-    """``tools.demo.fly_demo`` starts its loop only once the vehicle process sends (its MAVLink port is read from
-    the vehicle.toml ``fly_demo`` wrote next to the vehicle's log)."""
-    import tomllib
-
-    import tools.demo as demo
-
-    real = demo.wait_listening
-
-    def wait_listening(proc, log_path):
-        real(proc, log_path)
-        cfg = tomllib.loads((Path(log_path).parent / "vehicle.toml").read_text(encoding="utf-8"))
-        connstr = cfg["mavlink"]["connstr"]
-        if connstr.startswith("udpout:127.0.0.1:"):
-            _wait_vehicle_datagram(proc, int(connstr.rsplit(":", 1)[1]))
-        if proc.poll() is not None:
-            real(proc, log_path)  # raises with the vehicle's own last lines
-
-    monkeypatch.setattr(demo, "wait_listening", wait_listening)
 
 
 def fly_demo_in_memory(controller: str, *, autopilot: str = "px4", params: str = "sim", out_dir, vehicle_overrides=None,

@@ -130,6 +130,7 @@ def fly_demo(controller: str, *, autopilot: str = "px4", params: str = "sim", lo
                                           zenoh_listen=endpoint, lockstep=lockstep, body=cfg.body), vehicle_overrides)
         with vehicle_process(to_toml(settings), Path(tmp)) as proc:
             wait_listening(proc, Path(tmp) / "vehicle.log")
+            wait_first_datagram(proc, Path(tmp) / "vehicle.log", udp_port)
             t0 = time.perf_counter()
             result = fly_run(cfg, mission=mission, log_path=log_path, max_duration_s=max_duration_s,
                              on_status=on_status)
@@ -151,6 +152,36 @@ def wait_listening(proc: subprocess.Popen, log_path: Path) -> None:
             tail = log_path.read_text(errors="replace").strip().splitlines()[-3:]
             raise RuntimeError(f"simulated vehicle exited at start (code {proc.returncode}): " + " | ".join(tail))
         time.sleep(0.05)
+
+
+VEHICLE_START_GUARD_S = 300.0
+"""How long a flight waits for its vehicle process's first datagram: a hang guard, not a timing bound."""
+
+
+def wait_first_datagram(proc: subprocess.Popen, log_path: Path, port: int,
+                        timeout_s: float = VEHICLE_START_GUARD_S) -> None:
+    """Block until the vehicle's first datagram reaches the offboard UDP ``port`` (directly or through a relay).
+
+    The loop gives up on a lockstep vehicle that sends no sync within a few seconds of its start; on a loaded
+    machine the vehicle process's imports alone took longer (``vehicle_lost`` at t = 0, no tick: 8 socket flights
+    of one test run at load 20+). The vehicle re-sends its first sync until answered, and streams its telemetry in
+    real time, so what this probe eats is sent again once the loop has the port.
+    """
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", port))
+        probe.settimeout(0.2)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if proc.poll() is not None:
+                wait_listening(proc, log_path)  # raises with the vehicle's own last lines
+            try:
+                probe.recvfrom(65535)
+                return
+            except TimeoutError:
+                continue
+    raise RuntimeError(f"simulated vehicle sent nothing within {timeout_s:g} s")
 
 
 def signals(result: FlightResult) -> dict[str, np.ndarray]:

@@ -102,7 +102,7 @@ def _udp_flight(cfg, settings, fault, mission, log_path, max_duration_s, ports):
     """The socket flight: ``pvtol vehicle`` in a subprocess, the loop here (result, wall, vehicle log, relay)."""
     from offboard.fly import run as fly_run
     from sim_bridge.udp_relay import LossyRelay
-    from tools.demo import merge, to_toml, vehicle_process, wait_listening
+    from tools.demo import merge, to_toml, vehicle_process, wait_first_datagram, wait_listening
 
     with contextlib.ExitStack() as stack:
         relay = None
@@ -113,7 +113,7 @@ def _udp_flight(cfg, settings, fault, mission, log_path, max_duration_s, ports):
         tmp = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pvtol-faults-")))
         proc = stack.enter_context(vehicle_process(to_toml(settings), tmp))
         wait_listening(proc, tmp / "vehicle.log")
-        _wait_first_datagram(proc, ports.offboard_udp)
+        wait_first_datagram(proc, tmp / "vehicle.log", ports.offboard_udp)
         t0 = time.perf_counter()
         result = fly_run(cfg, mission=mission, log_path=log_path, max_duration_s=max_duration_s)
         wall = time.perf_counter() - t0
@@ -135,29 +135,6 @@ def _event_text(event) -> str:
     if isinstance(event, dict):
         return ", ".join(f"{k}={v}" for k, v in event.items() if k not in ("t_ns",))[:200]
     return str(event)[:200]
-def _wait_first_datagram(proc, port: int, timeout_s: float = 30.0) -> None:
-    """Block until the vehicle's first datagram reaches the offboard port (directly or through the relay).
-
-    The loop gives up on a vehicle that sends no lockstep sync within 2 s of its start; on a loaded machine
-    (two flights at a time) the vehicle's imports alone can take longer, which showed up as ``vehicle_lost`` at
-    t = 0. In lockstep the vehicle re-sends its first sync until answered, so the datagrams this probe eats are
-    sent again once the loop has the port.
-    """
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", port))
-        probe.settimeout(0.2)
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if proc.poll() is not None:
-                raise RuntimeError(f"simulated vehicle exited at start (code {proc.returncode})")
-            try:
-                probe.recvfrom(65535)
-                return
-            except TimeoutError:
-                continue
-    raise RuntimeError(f"simulated vehicle sent nothing within {timeout_s} s")
 
 
 FLIGHT_STATES = ("takeoff", "mission")

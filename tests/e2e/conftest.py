@@ -31,7 +31,7 @@ def check_log(result) -> None:
 
 
 @pytest.fixture
-def fly(tmp_path, vehicle_up_first):
+def fly(tmp_path):
     def _fly(controller="hsc", *, autopilot="px4", params="sim", vehicle=None, base=None, mission=None,
              lockstep=True, max_duration_s=200.0, on_status=None, transport="udp", **top):
         cfg = base if base is not None else OffboardConfig()

@@ -62,7 +62,7 @@ def test_unwritable_log_fails_before_anything_is_sent(tmp_path, case):
     assert got == []  # the MAVLink link was never opened: not a heartbeat, let alone an arm command
 
 
-def test_disk_full_in_flight_keeps_flying_and_keeps_what_was_flushed(tmp_path, vehicle_up_first):
+def test_disk_full_in_flight_keeps_flying_and_keeps_what_was_flushed(tmp_path):
     full = FullDisk(capacity=120_000)  # fills up a few seconds into the flight
     with log_file_fault(full):
         result = _fly_short(tmp_path)
@@ -76,7 +76,7 @@ def test_disk_full_in_flight_keeps_flying_and_keeps_what_was_flushed(tmp_path, v
     assert ks == sorted(ks)
 
 
-def test_slow_disk_does_not_delay_the_stream(tmp_path, vehicle_up_first):
+def test_slow_disk_does_not_delay_the_stream(tmp_path):
     slow = SlowDisk(write_s=0.001, flush_s=0.05, stall_every=10, stall_s=1.0)  # a 1 s hang every 10 flushes
     with log_file_fault(slow):
         result = _fly_short(tmp_path)
