@@ -224,6 +224,18 @@ class AlongLineDisturbance:
         self.pitch_offset_rate = -self.k * accel / self.g / (1.0 + r * r)
         return d
 
+    def hold(self, xdot: float, theta: float) -> None:
+        """No measurement this tick (a coast, ``offboard.coast``): ``d0`` and ``k`` stay, the drag follows the
+        predicted speed ``xdot`` and the compensation turns with it (as in ``update``); learning restarts from the
+        first measurement after."""
+        if not (math.isfinite(xdot) and math.isfinite(theta)):
+            return
+        self._xdot = xdot
+        self._v = None
+        self._accel = -(self.g + self._zdd) * math.tan(theta) + self.d
+        r = self.d / self.g
+        self.pitch_offset_rate = -self.k * self._accel / self.g / (1.0 + r * r)
+
     def _learn(self, dt: float, xdot: float, zdot: float, theta: float, airborne: bool) -> float:
         self._xdot = xdot if airborne else 0.0
         if self._zdot is not None:

@@ -35,6 +35,7 @@ from offboard.assist import (
     TakeoffParams,
 )
 from offboard.attitude_interface import PitchReference, TorqueToAttitude, limit_tilt
+from offboard.coast import thrust_acceleration
 from offboard.config import OffboardConfig
 from offboard.estimator import PlanarEstimate
 from offboard.failsafe import fallback_descent_setpoint
@@ -51,13 +52,15 @@ LAW_ERRORS = (ValueError, ZeroDivisionError, OverflowError)
 class PipelineOutput:
     """``setpoint`` is always sendable: a non-finite command gives the level, descending fallback instead.
     ``theta_sp`` [rad]: the pitch reference sent (``None`` for a non-finite command); ``law_error``: the law's
-    exception message, if it raised."""
+    exception message, if it raised; ``accel``: with ``step(..., reckon=True)``, the planar acceleration (x, y_lat,
+    z) [m/s^2] the model gives for the thrust sent and the measured attitude (``offboard.coast``), else None."""
 
     command: Command
     setpoint: AttitudeSetpoint
     thrust_clamped: bool
     theta_sp: float | None
     law_error: str | None = None
+    accel: tuple[float, float, float] | None = None
 
     @property
     def finite(self) -> bool:
@@ -85,7 +88,10 @@ class CommandPipeline:
 
     ``flavour``: the autopilot (``"px4"`` / ``"ardupilot"``), which picks the torque-law setpoint;
     ``angle_boost``: the autopilot divides thrust by the cosine of the tilt (ArduPilot ``ATC_ANGLE_BOOST``).
-    ``step(..., assist=True)`` runs the take-off controller (``offboard.assist.TakeoffLaw``) instead of the law.
+    ``step(..., assist=True)`` runs the take-off controller (``offboard.assist.TakeoffLaw``) instead of the law;
+    ``coast=True``: the estimate is a prediction (a mocap dropout, ``offboard.coast``), so the learners that need the
+    mocap (hover thrust, disturbance, attitude alignment) hold their values; ``reckon=True``: also return the model's
+    acceleration for the estimator's dead reckoning.
     """
 
     def __init__(self, cfg: OffboardConfig, hover_thrust: float, *, law=None, params=None, flavour: str = af.PX4,
@@ -156,23 +162,23 @@ class CommandPipeline:
             if self.rate_observer is not None:
                 self.rate_observer.reset()
 
-    def _align(self, dt: float, est: PlanarEstimate) -> tuple[float, float]:
+    def _align(self, dt: float, est: PlanarEstimate, coast: bool = False) -> tuple[float, float]:
         """Update the attitude alignment; the (roll, pitch) offsets of the autopilot's frame from the mocap's."""
         a = self.alignment
         if a is None:
             return 0.0, 0.0
-        if est.pitch_mocap is not None and est.roll_mocap is not None:
+        if est.pitch_mocap is not None and est.roll_mocap is not None and not coast:
             a.update(dt, est.roll, est.state.theta, est.roll_mocap, est.pitch_mocap, est.state.thetadot)
         return a.roll, a.pitch
 
     def step(self, t_phase: float, dt: float, est: PlanarEstimate, ref: Reference, *,
-             assist: bool = False) -> PipelineOutput:
+             assist: bool = False, coast: bool = False, reckon: bool = False) -> PipelineOutput:
         cfg = self.cfg
         if not self.torque_to_attitude.engaged:
             self.engage(est)
         error = None
         law, params = (self.takeoff_law, self.takeoff_params) if assist else (self.law, self.params)
-        roll_align, pitch_align = self._align(dt, est)
+        roll_align, pitch_align = self._align(dt, est, coast)
         offset = self._pitch_offset()
         offset_rate = self._pitch_offset_rate()
         thetadot = est.state.thetadot - offset_rate
@@ -204,12 +210,14 @@ class CommandPipeline:
         u1 = roll_compensated_force(cmd.u1, att.roll - roll_align) if cfg.thrust.roll_compensation else cmd.u1
         thr = self.thrust_map(u1)
         theta_true, roll_true = est.state.theta - pitch_align, est.roll - roll_align
-        if self.hover_estimator is not None:  # learns from what this tick sends; used from the next tick on
+        if self.hover_estimator is not None and not coast:  # learns from what this tick sends; used from the next on
             self.thrust_map.hover_thrust = self.hover_estimator.update(
                 dt, est.state.z - self.ground_z, est.state.zdot, thr.thrust, theta_true, roll_true, thr.clamped)
-        if self.disturbance is not None:  # learns from this tick's measurement; acts from the next tick on
+        if self.disturbance is not None and not coast:  # learns from this tick's measurement; acts from the next on
             self.disturbance.update(dt, est.state.xdot, est.state.zdot, theta_true,
                                     est.state.z - self.ground_z > self.cfg.landing.touchdown_height_m)
+        elif self.disturbance is not None:
+            self.disturbance.hold(est.state.xdot, theta_true)
         thrust = thr.thrust * math.cos(att.roll) * math.cos(att.pitch) if self.angle_boost else thr.thrust
         mode = self.torque_setpoint
         if cmd.theta_d is None and mode == "rates":
@@ -220,7 +228,18 @@ class CommandPipeline:
             sp = AttitudeSetpoint.attitude_rates_thrust(att.q_frd_ned, rates, thrust)
         else:
             sp = AttitudeSetpoint.attitude_thrust(att.q_frd_ned, thrust)
-        return PipelineOutput(cmd, sp, thr.clamped, pitch.theta_ref, error)
+        accel = self._model_acceleration(est, thr.thrust, roll_true, theta_true) if reckon else None
+        return PipelineOutput(cmd, sp, thr.clamped, pitch.theta_ref, error, accel)
+
+    def _model_acceleration(self, est: PlanarEstimate, thrust: float, roll: float,
+                            theta: float) -> tuple[float, float, float]:
+        """The PVTOL model's acceleration for ``thrust`` (as sent before any angle boost: what the vehicle makes) at
+        the true attitude (``offboard.coast``): the heading from the mocap's yaw when there is one."""
+        g = self.params.g
+        yaw = est.yaw_mocap if est.yaw_mocap is not None else est.yaw
+        d_x = 0.0 if self.disturbance is None else self.disturbance.d
+        return thrust_acceleration(g * thrust / self.thrust_map.hover_thrust, roll, theta,
+                                   math.remainder(yaw - self.cfg.psi_line, math.tau), g, d_x)
 
     def _rates_setpoint(self, est: PlanarEstimate, att, pitch_rate: float, thrust: float) -> AttitudeSetpoint:
         """Body rates + thrust for a torque law: the integrated pitch rate, and P loops holding roll and yaw at

@@ -53,6 +53,18 @@ filter (position = measurement, velocity 0 with a large variance, so two samples
 difference and then settles). A sample whose capture time is not newer than the last one (duplicate or
 out-of-order) is ignored and counted. An untracked sample only predicts forward.
 
+Dead reckoning (``drive``; the loop's coast mode, ``offboard.coast``): while the loop flies with a coast window
+(``[failsafe] mocap_coast_s`` > 0, airborne after take-off) it hands the estimator, every tick, the acceleration the
+PVTOL model gives for the thrust it commanded and the autopilot's attitude (``offboard.coast.thrust_acceleration``).
+Every prediction without a tracked measurement is then driven by it instead of the constant-velocity model: an
+untracked sample, the first tracked sample after untracked ones or after a coast, and ``estimate(now_s,
+coast=True)``, which predicts (without committing) from the newest sample to ``now_s``, so the law flies on where
+the thrust it commanded has taken the vehicle. The covariance grows as before, so the first tracked sample after a
+coast corrects position and velocity with the gains of the grown covariance (a correction of the size of the
+prediction error, ``dead_reckoning_correction``), and it is an update, not a reset: ``reset_gap_s`` only applies to
+a gap that was not dead-reckoned. An input older than ``MAX_INPUT_AGE_S`` is never extrapolated. Between tracked
+samples the filter stays the constant-velocity one above, so flights that never lose tracking are unchanged.
+
 Latency compensation (optional): ``estimate(now_s)`` predicts the position (and a mocap theta) forward from the
 newest sample's capture time to ``now_s`` with the estimated velocity, at most ``max_latency_compensation_s``.
 ``now_s`` must be on the capture clock (CLOCK_REALTIME in real runs, sim time in lockstep; docs/contracts.md).
@@ -63,6 +75,7 @@ Pure: every time is an argument; nothing reads a clock.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from controllers.types import PlanarState
@@ -70,6 +83,9 @@ from interfaces.config_schema import check, setting
 from interfaces.frames import euler_from_quat, planar_from_ned
 
 ATTITUDE_SOURCES = ("mavlink", "mocap")
+MAX_INPUT_AGE_S = 0.1
+"""A dead-reckoning input (``PlanarEstimator.drive``) is held for at most this long past its time [s]: the loop
+gives one per tick (4 ms), so an older one means the loop stopped driving and must not be extrapolated."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -216,6 +232,12 @@ class PlanarEstimator:
         self._mocap_pitch: float | None = None
         self._mocap_yaw: float | None = None
         self._att: tuple[float, float, float, float, float] | None = None  # roll, pitch, yaw, thetadot, t
+        self._inputs: deque[tuple[float, float, float, float]] = deque()
+        """Dead-reckoning inputs (t_from [s], ax, ay_lat, az [m/s^2]) from ``drive``, oldest first."""
+        self._reckoned = False
+        """The filter was predicted through the inputs since the newest tracked sample."""
+        self.dead_reckoning_correction: tuple[float, float, float] | None = None
+        """(x, y_lat, z) [m] that the newest tracked sample after dead reckoning moved the prediction by."""
         self.accepted = 0
         self.duplicates = 0
         self.untracked = 0
@@ -228,6 +250,8 @@ class PlanarEstimator:
         self._theta.initialized = False
         self._t_tracked = None
         self._att = None
+        self._inputs.clear()
+        self._reckoned = False
 
     def update_mocap(self, t_capture_s: float, position_ned, q_frd_ned=None, tracked: bool = True) -> str:
         """Fuse one mocap sample (capture time [s], NED position [m], FRD->NED quaternion).
@@ -246,7 +270,10 @@ class PlanarEstimator:
             self.untracked += 1
             if not f.initialized:
                 return "ignored"
-            f.predict_to(t)
+            if self._driven(t):
+                self._reckon_commit(t)
+            else:
+                f.predict_to(t)
             if self._theta.initialized:
                 self._theta.predict_to(t)
             return "untracked"
@@ -261,15 +288,22 @@ class PlanarEstimator:
                 theta = pitch
         elif self.config.attitude_source == "mocap":
             raise ValueError("q_frd_ned is required with attitude_source = 'mocap'")
+        driven = self._reckoned and self._driven(t)
         gap = self._t_tracked is None or t - self._t_tracked > self.config.reset_gap_s
-        if not f.initialized or gap:
+        if not f.initialized or (gap and not driven):
             f.reset(t, xyz)
             if theta is not None:
                 self._theta.reset(t, (theta,))
             self._t_tracked = t
+            self._reckoned = False
             self.resets += 1
             return "reset"
-        f.predict_to(t)
+        if driven:
+            self._reckon_commit(t)
+            self.dead_reckoning_correction = tuple(m - p for m, p in zip(xyz, f.pos, strict=True))
+            self._reckoned = False
+        else:
+            f.predict_to(t)
         f.update(xyz)
         if theta is not None:
             th = self._theta
@@ -303,6 +337,56 @@ class PlanarEstimator:
             thetadot = self._att[3]  # a repeated or older sample moves nothing
         self._att = (float(roll), float(pitch), float(yaw), thetadot, float(t_s))
 
+    def drive(self, t_s: float, accel: tuple[float, float, float] | None) -> None:
+        """Dead-reckoning input (module docstring): the planar acceleration (x, y_lat, z) [m/s^2] from ``t_s``
+        (capture clock) on, or ``None`` (not airborne, or coasting off): forget the inputs, predict as before."""
+        inp = self._inputs
+        if accel is None:
+            inp.clear()
+            return
+        if inp and t_s <= inp[-1][0]:
+            inp[-1] = (inp[-1][0], *accel)  # same tick again: the newest command wins
+        else:
+            inp.append((float(t_s), *accel))
+        t_filter = self._pos.t
+        while len(inp) > 1 and inp[1][0] <= t_filter:  # keep the input active at the filter's time, and later ones
+            inp.popleft()
+
+    def _driven(self, t: float) -> bool:
+        """Whether the prediction to ``t`` goes through the inputs (they exist and the newest is recent)."""
+        inp = self._inputs
+        if inp and t - inp[-1][0] > MAX_INPUT_AGE_S:
+            inp.clear()
+        return bool(inp)
+
+    def _reckon(self, t_to: float) -> tuple[list[float], list[float]]:
+        """Position and velocity predicted from the filter's time to ``t_to`` through the inputs (each held until the
+        next; the first one also before its time), exactly for piecewise-constant accelerations."""
+        f = self._pos
+        pos, vel = list(f.pos), list(f.vel)
+        t = f.t
+        inp = self._inputs
+        n = len(inp)
+        for i in range(n):
+            t_next = inp[i + 1][0] if i + 1 < n else t_to
+            dt = min(t_next, t_to) - t
+            if dt <= 0.0:
+                continue
+            acc = inp[i]
+            for k in range(3):
+                a = acc[k + 1]
+                pos[k] += (vel[k] + 0.5 * a * dt) * dt
+                vel[k] += a * dt
+            t += dt
+        return pos, vel
+
+    def _reckon_commit(self, t: float) -> None:
+        """Predict the filter to ``t`` through the inputs: the covariance as the constant-velocity model's."""
+        pos, vel = self._reckon(t)
+        self._pos.predict_to(t)
+        self._pos.pos, self._pos.vel = pos, vel
+        self._reckoned = True
+
     # --------------------------------------------------------------------------------------------------- output
     @property
     def ready(self) -> bool:
@@ -311,20 +395,27 @@ class PlanarEstimator:
             return False
         return self._att is not None if self.config.attitude_source == "mavlink" else self._theta.initialized
 
-    def estimate(self, now_s: float | None = None) -> PlanarEstimate | None:
+    def estimate(self, now_s: float | None = None, coast: bool = False) -> PlanarEstimate | None:
         """The current estimate, or ``None`` until ``ready``.
 
         With ``latency_compensation`` and ``now_s`` (capture clock) the position (and a mocap theta) is predicted
-        from the newest sample to ``now_s``, clamped to [0, ``max_latency_compensation_s``].
+        from the newest sample to ``now_s``, clamped to [0, ``max_latency_compensation_s``]. With ``coast`` (the
+        loop coasts through a mocap dropout) position and velocity are dead-reckoned to ``now_s`` through the
+        ``drive`` inputs, unclamped (module docstring); the filter itself stays at its newest sample.
         """
         if not self.ready:
             return None
         f = self._pos
         dt = 0.0
-        if self.config.latency_compensation and now_s is not None:
-            dt = min(max(now_s - f.t, 0.0), self.config.max_latency_compensation_s)
-        x, y, z = f.extrapolated(dt) if dt > 0.0 else f.pos
-        xd, yd, zd = f.vel
+        if coast and now_s is not None and now_s > f.t and self._driven(now_s):
+            dt = now_s - f.t
+            (x, y, z), (xd, yd, zd) = self._reckon(now_s)
+            self._reckoned = True
+        else:
+            if self.config.latency_compensation and now_s is not None:
+                dt = min(max(now_s - f.t, 0.0), self.config.max_latency_compensation_s)
+            x, y, z = f.extrapolated(dt) if dt > 0.0 else f.pos
+            xd, yd, zd = f.vel
         if self.config.attitude_source == "mavlink":
             roll, theta, yaw, thetadot, _ = self._att  # type: ignore[misc]
         else:

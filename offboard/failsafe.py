@@ -4,7 +4,7 @@ Each check, and its action (``FailsafeAction``):
 
 | kind | trigger | action |
 |---|---|---|
-| ``mocap_stale`` | no tracked, valid pose for > ``mocap_timeout_s`` (0.2 s), or none yet | LAND |
+| ``mocap_stale`` | no tracked pose yet, or for > ``mocap_timeout_s`` (0.2 s; coast: ``mocap_coast_s``, 1.5 s) | LAND |
 | ``mocap_invalid`` | the state estimate is missing or non-finite | LAND |
 | ``attitude_stale`` | no ATTITUDE for > ``attitude_timeout_s`` (0.2 s) | LAND |
 | ``heartbeat_lost`` | no vehicle HEARTBEAT for > ``heartbeat_timeout_s`` (1.5 s) | LAND |
@@ -13,6 +13,11 @@ Each check, and its action (``FailsafeAction``):
 | ``geofence`` | planar position outside the ``Geofence`` box | LAND |
 | ``tilt`` | measured tilt ``acos(cos roll cos pitch)`` > ``tilt_limit_deg`` | LAND |
 | ``thrust_saturated`` | thrust clamped continuously for > ``thrust_saturation_timeout_s`` (1 s) | LAND |
+
+Coast (``offboard.coast``): in MISSION and LAND, airborne, a tracked pose older than ``mocap_timeout_s`` but not
+older than ``mocap_coast_s`` is no failsafe: the loop keeps flying the law on the estimator's prediction, driven by
+the thrust it commands and the autopilot's attitude (events ``coast`` start / end). ``mocap_coast_s = 0`` turns it
+off (``mocap_stale`` after ``mocap_timeout_s`` everywhere, as before the coast mode).
 
 LAND means: ask the autopilot for its own LAND mode (PX4 AUTO.LAND via DO_SET_MODE / MAV_CMD_NAV_LAND, ArduPilot
 LAND = mode 9); if the mode change is refused or not acknowledged, stream ``fallback_descent_setpoint``: level,
@@ -124,6 +129,9 @@ class FailsafeConfig:
 
     mocap_timeout_s: float = setting(0.2, gt=0)
     """mocap_stale: no tracked, valid pose for longer than this (or none yet) -> LAND."""
+    mocap_coast_s: float = setting(1.5, ge=0, le=10)
+    """Coast: airborne in MISSION/LAND, fly on the model-driven prediction until no tracked pose has come for
+    longer than this, then mocap_stale (``offboard.coast``; 0 = off, > mocap_timeout_s otherwise)."""
     attitude_timeout_s: float = setting(0.2, gt=0)
     """attitude_stale: no ATTITUDE for longer than this -> LAND."""
     heartbeat_timeout_s: float = setting(1.5, gt=0)
@@ -139,6 +147,9 @@ class FailsafeConfig:
 
     def __post_init__(self) -> None:
         check(self)
+        if 0 < self.mocap_coast_s <= self.mocap_timeout_s:
+            raise ValueError(f"mocap_coast_s must be 0 (off) or > mocap_timeout_s = {self.mocap_timeout_s}, "
+                             f"got {self.mocap_coast_s}")
         if not isinstance(self.geofence, Geofence):
             raise ValueError(f"geofence must be a Geofence, got {self.geofence!r}")
 
@@ -151,7 +162,8 @@ class FailsafeSnapshot:
     finite. ``t_attitude_s`` / ``t_heartbeat_s``: newest ATTITUDE / HEARTBEAT. ``in_offboard``,
     ``offboard_expected`` (we put it there and did not ask to leave). ``command_finite``: the law output and the
     setpoint. ``position``: planar (x, y_lat, z) [m] or ``None``. ``roll``, ``pitch`` [rad]: measured.
-    ``thrust_clamped``: the thrust map clamped this tick.
+    ``thrust_clamped``: the thrust map clamped this tick. ``coast_ok``: coasting is allowed now (``offboard.coast``):
+    ``mocap_stale`` waits for ``mocap_coast_s``.
     """
 
     t_mocap_s: float | None = None
@@ -165,6 +177,7 @@ class FailsafeSnapshot:
     roll: float | None = None
     pitch: float | None = None
     thrust_clamped: bool = False
+    coast_ok: bool = False
 
 
 def measured_tilt(roll: float, pitch: float) -> float:
@@ -196,7 +209,10 @@ class FailsafeMonitor:
         out: list[Failsafe] = []
         K = FailsafeKind
         if (why := _stale("mocap pose", s.t_mocap_s, t, c.mocap_timeout_s)) is not None:
-            out.append(Failsafe(K.MOCAP_STALE, why))
+            if s.coast_ok and c.mocap_coast_s > 0:
+                why = _stale("mocap pose", s.t_mocap_s, t, c.mocap_coast_s)  # coasting until the window ends
+            if why is not None:
+                out.append(Failsafe(K.MOCAP_STALE, why))
         if not s.estimate_ok:
             out.append(Failsafe(K.MOCAP_INVALID, "state estimate missing or not finite"))
         if (why := _stale("ATTITUDE", s.t_attitude_s, t, c.attitude_timeout_s)) is not None:

@@ -17,6 +17,7 @@ from controllers.registry import get as get_law
 from controllers.types import Reference
 from interfaces.frames import euler_from_quat
 from offboard.assist import HoverSettle
+from offboard.coast import Coast
 from offboard.command_pipeline import CommandPipeline
 from offboard.command_runner import CommandRunner, Job
 from offboard.config import OffboardConfig
@@ -29,7 +30,7 @@ from offboard.landing import GroundReference, TouchdownDetector, disarm_step, sp
 from offboard.loop_counters import loop_counters
 from offboard.loop_inputs import LoopInputs
 from offboard.loop_output import LoopOutput
-from offboard.loop_stats import LoopStats
+from offboard.loop_stats import LoopStats, record_timing
 from offboard.missions import Mission, land_profile, takeoff_profile
 from offboard.protocols import PoseInput, Ticker, VehicleLink
 from offboard.request_edges import RequestEdges
@@ -73,6 +74,7 @@ class OffboardLoop:
         self.params = cfg.law_params()
         self.estimator = PlanarEstimator(cfg.estimator, cfg.psi_line)
         self.failsafe = FailsafeMonitor(cfg.failsafe)
+        self.coast = Coast(cfg.failsafe, attitude_source=cfg.estimator.attitude_source)
         self.fsm: FlightStateMachine | None = None
         self.pipeline: CommandPipeline | None = None
         """Law -> setpoint, built once the hover thrust is known (``_prepare``)."""
@@ -174,7 +176,8 @@ class OffboardLoop:
         snap = self.link.snapshot()
         now_capture_s = self.inputs.capture_now_s(t)
         self.inputs.read(t, snap, now_capture_s)
-        est = self.estimator.estimate(now_capture_s) if self.estimator.ready else None
+        est = self.coast.estimate(t, self.fsm.state, self.inputs.t_mocap, now_capture_s, self.estimator,
+                                  self.ground.z, self.output.event)
         self._maybe_prepare(t, snap)
         if self.fsm.state in _REQUEST_STATES:
             self.streams.update(t, snap.connected, self._measure_stream, self._request_stream, self.runner.submit)
@@ -211,6 +214,7 @@ class OffboardLoop:
         state = self.fsm.state
 
         sp, cmd, ref, t_phase, thrust_clamped = self._setpoint(state, t, tick.dt, snap, est)
+        self.estimator.drive(now_capture_s, self._accel if self.coast.allowed and state.runs_law else None)
         sent_ns = None
         if sp is not None:
             try:
@@ -229,7 +233,8 @@ class OffboardLoop:
             self._stream_since = None
         compute_us = (time.perf_counter() - wall0) * 1e6
 
-        latency_ms = self._record_timing(tick, state, sent_ns, compute_us)
+        latency_ms = record_timing(self.stats, tick, state.runs_law, sent_ns, compute_us, self.inputs.pose,
+                                   self.inputs.take_new_pose_rx_ns(), lockstep=self.lockstep)
         if state is S.MISSION and est is not None and cmd is not None:
             self.trace.record(t_phase, est.state, ref, cmd, self._theta_sp)
         self.output.tick(tick, state, est, ref, cmd, sp, t_phase, compute_us, latency_ms, thrust_clamped, snap,
@@ -238,26 +243,6 @@ class OffboardLoop:
         self.output.status(t, state, est, latency_ms, stats=self.stats, ticker=self.ticker, mocap=self.mocap)
 
     # ------------------------------------------------------------------------------------------------ inputs
-    def _record_timing(self, tick, state: FlightState, sent_ns: int | None, compute_us: float) -> float | None:
-        """This tick's timing statistics; the latency of its setpoint [ms] (capture of the pose used -> send)."""
-        stats = self.stats
-        pose = self.inputs.pose
-        latency_ms = None
-        if pose is not None and sent_ns is not None:
-            stamp = int(round(tick.t * 1e9)) if self.lockstep else sent_ns
-            latency_ms = (stamp - pose.t_capture_ns) * 1e-6
-        stats.ticks += 1
-        stats.compute_us.append(compute_us)
-        new_pose_rx_ns = self.inputs.take_new_pose_rx_ns()
-        if latency_ms is not None and state.runs_law:
-            stats.latency_ms.append(latency_ms)
-            if new_pose_rx_ns is not None and not self.lockstep:
-                stats.reaction_ms.append((sent_ns - new_pose_rx_ns) * 1e-6)
-                stats.pose_latency_ms.append(latency_ms)
-        if not self.lockstep and tick.index > 0:
-            stats.jitter_ms.append(tick.late_s * 1e3)
-        return latency_ms
-
     # ------------------------------------------------------------------------------------------------ inputs
     def _on_pose(self, t: float, pose, t_rx_ns: int) -> None:
         """A new tracked pose (``LoopInputs``): forward it, count its transport time."""
@@ -288,10 +273,11 @@ class OffboardLoop:
             t_attitude_s=self.inputs.t_att, t_heartbeat_s=self.inputs.t_heartbeat, in_offboard=snap.in_offboard,
             offboard_expected=flying and not self._pilot_override, command_finite=self._last_command_finite,
             position=position, roll=None if att is None else att.roll, pitch=None if att is None else att.pitch,
-            thrust_clamped=self._last_thrust_clamped)
+            thrust_clamped=self._last_thrust_clamped, coast_ok=self.coast.allowed)
 
     _last_command_finite = True
     _last_thrust_clamped = False
+    _accel = None
     _theta_sp = math.nan
 
     def _flight_inputs(self, t: float, snap, est, failsafes) -> FlightInputs:
@@ -445,6 +431,7 @@ class OffboardLoop:
         """The setpoint of this tick (``None`` = send nothing) with the law command and reference behind it."""
         yaw = self.cfg.psi_line
         self._last_thrust_clamped = False
+        self._accel = None
         if state is S.FAILSAFE_LAND:
             job = self._jobs.get("land")
             if job is not None and job.done and not job.ok and not self._fallback_stream:
@@ -477,7 +464,9 @@ class OffboardLoop:
     def _law_setpoint(self, state: FlightState, t: float, dt: float, est: PlanarEstimate):
         t_phase = t - self._t_phase0
         ref: Reference = self.mission.reference(t_phase) if state is S.MISSION else self._profile.reference(t_phase)
-        out = self.pipeline.step(t_phase, dt, est, ref, assist=self._assisted(state))
+        out = self.pipeline.step(t_phase, dt, est, ref, assist=self._assisted(state), coast=self.coast.coasting,
+                                 reckon=self.coast.allowed)
+        self._accel = out.accel
         if out.law_error is not None:
             self.stats.law_errors += 1
             self.output.event(t, {"type": "law_error", "error": out.law_error})

@@ -128,3 +128,24 @@ class LoopStats:
     pose_latency_ms: Samples = field(default_factory=Samples)
     """Real time, per new pose: capture -> the first setpoint computed from it leaving the socket (transport +
     reaction: what a new measurement waits before it reaches the autopilot)."""
+
+
+def record_timing(stats: LoopStats, tick, runs_law: bool, sent_ns: int | None, compute_us: float, pose,
+                  new_pose_rx_ns: int | None, *, lockstep: bool) -> float | None:
+    """One tick's timing statistics (``OffboardLoop``); the latency of its setpoint [ms] (capture of the pose used
+    -> send). ``pose``: the newest tracked pose; ``new_pose_rx_ns``: receive time of one that arrived since the last
+    tick's send; ``runs_law``: the tick's state flies the law."""
+    latency_ms = None
+    if pose is not None and sent_ns is not None:
+        stamp = int(round(tick.t * 1e9)) if lockstep else sent_ns
+        latency_ms = (stamp - pose.t_capture_ns) * 1e-6
+    stats.ticks += 1
+    stats.compute_us.append(compute_us)
+    if latency_ms is not None and runs_law:
+        stats.latency_ms.append(latency_ms)
+        if new_pose_rx_ns is not None and not lockstep:
+            stats.reaction_ms.append((sent_ns - new_pose_rx_ns) * 1e-6)
+            stats.pose_latency_ms.append(latency_ms)
+    if not lockstep and tick.index > 0:
+        stats.jitter_ms.append(tick.late_s * 1e3)
+    return latency_ms
