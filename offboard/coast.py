@@ -9,9 +9,9 @@ declares inertial dead reckoning 1 s after the last position or velocity fusion 
 its horizontal solution valid for ``EKF2_NOAID_TOUT`` (default 5 s, 0.5-10 s, ``src/modules/ekf2/module.yaml``);
 ArduPilot's EKF3 declares dead reckoning after ``deadReckonDeclare_ms`` = 1000 and keeps a position for
 ``posRetryTimeNoVel_ms`` = 7000 (``libraries/AP_NavEKF3/AP_NavEKF3.h``). Both integrate an IMU's specific force.
-The offboard side has no IMU stream, so it integrates the next best thing, the PVTOL model (the paper's Eqs. 1-3,
-DESIGN.md "Frames and units") driven by what it knows for sure: the thrust it commanded and the attitude the
-autopilot reports (ATTITUDE keeps arriving over MAVLink when the markers are lost)::
+The offboard side has no IMU stream, so it integrates the next best thing, the PVTOL model (the paper's Eqs. 5-6,
+Eqs. 2-3 with ``eps = 0``; DESIGN.md "Frames and units") driven by what it knows for sure: the thrust it commanded
+and the attitude the autopilot reports (ATTITUDE keeps arriving over MAVLink when the markers are lost)::
 
     f   = g T / T_h                          (T: thrust sent, after the clamp; T_h: the (learned) hover thrust)
     xdd = -f (cos psi sin theta cos phi + sin psi sin phi) + d_x
@@ -32,7 +32,10 @@ sample period and the latency.
 
 ``Coast`` is the loop's side: whether this tick may coast (MISSION or LAND, above ``AIRBORNE_M`` over the ground,
 the attitude from MAVLink, a window configured), whether it does (no tracked pose for longer than
-``mocap_timeout_s`` but not longer than ``mocap_coast_s``), and the events when a coast starts and ends. No coast
+``mocap_timeout_s`` but not longer than ``mocap_coast_s``), and the events when a coast starts and ends. Where a
+coast may happen the estimate is dead-reckoned as soon as the newest tracked pose is overdue (``OVERDUE_S``), to the
+time the mocap would have captured the pose it would now hand over (the newest capture time plus the pose's age),
+so the estimate moves on from the last pose without a jump and keeps the mocap's usual delay. No coast
 before the first tracked pose, on the ground or before the take-off is complete: there the ``mocap_stale`` failsafe
 acts as before, and after the window it does too (``offboard.failsafe``). While coasting, the command pipeline's
 learners that need the mocap (hover thrust, disturbance, attitude alignment) hold their values.
@@ -49,6 +52,11 @@ from offboard.flight_state import FlightState
 
 COAST_STATES = frozenset({FlightState.MISSION, FlightState.LAND})
 """Where a coast may happen: after the take-off (the law at its start point, airborne)."""
+OVERDUE_S = 0.05
+"""A tracked pose this old [s] is overdue: from then on (where a coast may happen) the estimate is dead-reckoned,
+not held at the last pose. Above the largest gap between poses of a healthy stream (33 ms at 30 Hz, plus jitter),
+so flights that never lose a pose are unchanged, and far below the 0.2 s at which the coast itself begins: the
+prediction is in place, without a jump, when the ``mocap_stale`` timeout would have landed the vehicle."""
 
 
 def thrust_acceleration(specific_force: float, roll: float, pitch: float, yaw_rel: float, g: float,
@@ -75,6 +83,8 @@ class Coast:
         """This tick may coast: the loop drives the estimator (``PlanarEstimator.drive``) and the failsafe holds
         ``mocap_stale`` within the window."""
         self.coasting = False
+        self.predicting = False
+        """The estimate is a prediction this tick (a pose overdue, ``OVERDUE_S``): the learners hold."""
         self.now_capture_s = 0.0
         self.count = 0
         self._airborne = False
@@ -84,8 +94,13 @@ class Coast:
     def estimate(self, t: float, state: FlightState, t_mocap: float | None, now_capture_s: float,
                  estimator: PlanarEstimator, ground_z: float, event) -> PlanarEstimate | None:
         """This tick's estimate (``None`` until the estimator is ready): ``begin``, the estimate, ``end``."""
-        coasting = self.begin(t, state, t_mocap, now_capture_s)
-        est = estimator.estimate(now_capture_s, coasting) if estimator.ready else None
+        self.begin(t, state, t_mocap, now_capture_s)
+        est = None
+        if estimator.ready:
+            if self.predicting:
+                est = estimator.estimate(estimator.t_tracked_s + self._age, coast=True)
+            else:
+                est = estimator.estimate(now_capture_s)
         self.end(t, est, ground_z, estimator, event)
         return est
 
@@ -94,7 +109,9 @@ class Coast:
         self.now_capture_s = now_capture_s
         self.allowed = self.enabled and self._airborne and state in COAST_STATES
         self._age = None if t_mocap is None else t - t_mocap
-        self.coasting = self.allowed and self._age is not None and self.timeout_s < self._age <= self.window_s
+        live = self.allowed and self._age is not None and self._age <= self.window_s
+        self.predicting = live and self._age > OVERDUE_S
+        self.coasting = live and self._age > self.timeout_s
         return self.coasting
 
     def end(self, t: float, est: PlanarEstimate | None, ground_z: float, estimator: PlanarEstimator,

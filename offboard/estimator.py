@@ -389,6 +389,11 @@ class PlanarEstimator:
 
     # --------------------------------------------------------------------------------------------------- output
     @property
+    def t_tracked_s(self) -> float | None:
+        """Capture time [s] of the newest tracked sample (None before the first)."""
+        return self._t_tracked
+
+    @property
     def ready(self) -> bool:
         """True once a tracked pose (and, with the MAVLink source, an ATTITUDE) has arrived."""
         if not self._pos.initialized:

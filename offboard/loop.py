@@ -464,7 +464,7 @@ class OffboardLoop:
     def _law_setpoint(self, state: FlightState, t: float, dt: float, est: PlanarEstimate):
         t_phase = t - self._t_phase0
         ref: Reference = self.mission.reference(t_phase) if state is S.MISSION else self._profile.reference(t_phase)
-        out = self.pipeline.step(t_phase, dt, est, ref, assist=self._assisted(state), coast=self.coast.coasting,
+        out = self.pipeline.step(t_phase, dt, est, ref, assist=self._assisted(state), coast=self.coast.predicting,
                                  reckon=self.coast.allowed)
         self._accel = out.accel
         if out.law_error is not None:

@@ -87,6 +87,7 @@ def fault_matrix() -> list[Fault]:
         Fault("mocap-rate-30Hz", {"mocap": {"rate_hz": 30.0}}),
         Fault("mocap-rate-240Hz", {"mocap": {"rate_hz": 240.0}}),
         Fault("mocap-dropout-0.5s", {"mocap": {"dropouts": [[t_drop, 0.5, "untracked"]]}}),
+        Fault("mocap-dropout-1s", {"mocap": {"dropouts": [[t_drop, 1.0, "untracked"]]}}),
         Fault("mocap-dropout-2s", {"mocap": {"dropouts": [[t_drop, 2.0, "untracked"]]}}),
         Fault("mocap-occlusions", {"mocap": dict(OCCLUSIONS)}),
         Fault("mocap-frozen-0.5s", {"mocap": {"dropouts": [[t_drop, 0.5, "frozen"]]}}),
