@@ -31,10 +31,12 @@ def test_every_law_flies_through_a_one_second_dropout(tmp_path, law):
     start, end = _coast_events(s)
     assert start["phase"] == "start" and end["phase"] == "end" and end["reason"] == "tracking back"
     assert 0.7 < end["duration_s"] < 0.9  # 1 s without a tracked pose, less the 0.2 s mocap timeout
-    # the first pose after the coast moved the prediction by its error: centimetres for the gentle laws, NLB's
-    # 20-30 deg manoeuvre in its first step (motor lag, drag) ~0.15 m
-    bound = 0.25 if law == "nlb" else 0.05
+    # the first pose after the coast moved the prediction by its error, which is mostly the simulated PX4's linear
+    # drag (1 N/(m/s), not in the model, barely learned yet) at the law's speed then: measured LB 3 mm (at rest),
+    # NS 2.4 cm (0.1 m/s), HSC 8.8 cm (0.3 m/s), NLB 17 cm (0.7 m/s, in its first step); altitude 1-7 mm
+    bound = {"lb": 0.03, "ns": 0.05, "hsc": 0.15, "nlb": 0.25}[law]
     assert max(abs(v) for v in end["correction_m"]) < bound, end
+    assert abs(end["correction_m"][2]) < 0.02, end
     assert s["metrics"]["max_abs_z_error_m"] < 0.1
 
 
