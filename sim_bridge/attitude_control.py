@@ -11,8 +11,9 @@ The structure is PX4's ``mc_att_control`` / ``mc_rate_control`` reduced to the P
 4. the torque is ``u2 = J * alpha``.
 
 Gains are in physical units (1/s, 1/s^2, dimensionless) instead of PX4's normalised-torque units, so they do not
-depend on the airframe: the torque scale is the airframe's true ``J``, i.e. the emulated autopilot is assumed tuned
-for the airframe it flies. A pure law in the house style: gains in, state in, setpoint out; the small integrator state
+depend on the airframe: the torque scale is the airframe's nominal ``J`` (``AirframeConfig.autopilot_inertia_kgm2``:
+the flavour's real airframe, ``sim_bridge.airframe_config``), i.e. the emulated autopilot is assumed tuned for the
+airframe it flies unless an ``inertia_scale`` / ``tuned_inertia_kgm2`` says otherwise. A pure law in the house style: gains in, state in, setpoint out; the small integrator state
 lives in :class:`PitchRateController` and ``dt`` is an argument.
 """
 
@@ -23,7 +24,13 @@ from dataclasses import dataclass
 
 from interfaces.config_schema import check, setting
 
-__all__ = ["AttitudeControlParams", "PitchRateController", "pitch_rate_setpoint"]
+__all__ = ["AttitudeControlParams", "PitchRateController", "pitch_rate_setpoint", "RATE_I_LIMIT_FRACTION",
+           "rate_i_limit"]
+
+RATE_I_LIMIT_FRACTION = {"px4": 0.3, "ardupilot": 0.5}
+"""The rate integrator's limit as a fraction of full pitch torque: PX4 MC_PR_INT_LIM 0.30
+(src/modules/mc_rate_control/mc_rate_control_params.c), ArduPilot ATC_RAT_PIT_IMAX 0.5
+(AC_ATC_MULTI_RATE_RP_IMAX, libraries/AC_AttitudeControl/AC_AttitudeControl_Multi.h)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,8 +49,9 @@ class AttitudeControlParams:
     """Rate I [1/s^2]."""
     rate_d: float = setting(0.0, ge=0, unit="1")
     """Rate D [-]: angular acceleration per rate derivative (on the measurement)."""
-    rate_i_limit_rad_s2: float = setting(5.0, ge=0)
-    """Limit of the integral term [rad/s^2] (PX4 MC_PR_INT_LIM, in physical units)."""
+    rate_i_limit_rad_s2: float | None = setting(None, ge=0)
+    """Limit of the integral term [rad/s^2]; absent = the flavour's fraction of full torque (PX4 MC_PR_INT_LIM 0.3,
+    ArduPilot ATC_RAT_PIT_IMAX 0.5) times the airframe's full pitch acceleration ``arm x f_max / J``."""
 
     def __post_init__(self) -> None:
         check(self)
@@ -55,6 +63,14 @@ class AttitudeControlParams:
     @property
     def tilt_max_rad(self) -> float:
         return math.radians(self.tilt_max_deg)
+
+
+def rate_i_limit(params: AttitudeControlParams, autopilot: str, full_accel_rad_s2: float) -> float:
+    """The rate integrator's limit [rad/s^2]: the configured one, else ``RATE_I_LIMIT_FRACTION`` of the airframe's
+    full pitch acceleration (a fraction of torque in the autopilots, so it follows the airframe)."""
+    if params.rate_i_limit_rad_s2 is not None:
+        return params.rate_i_limit_rad_s2
+    return RATE_I_LIMIT_FRACTION[autopilot] * full_accel_rad_s2
 
 
 def pitch_rate_setpoint(params: AttitudeControlParams, theta_sp: float, theta: float, rate_ff: float = 0.0) -> float:
@@ -71,7 +87,8 @@ class PitchRateController:
 
     __slots__ = ("_kp_att", "_tilt", "_rmax", "_kp", "_ki", "_kd", "_ilim", "integral", "_prev_rate", "saturated")
 
-    def __init__(self, params: AttitudeControlParams | None = None) -> None:
+    def __init__(self, params: AttitudeControlParams | None = None, i_limit_rad_s2: float | None = None) -> None:
+        """``i_limit_rad_s2``: the integrator's limit (``rate_i_limit``); absent = ``params``', or none at all."""
         p = params if params is not None else AttitudeControlParams()
         self._kp_att = p.attitude_p_per_s
         self._tilt = p.tilt_max_rad
@@ -79,7 +96,8 @@ class PitchRateController:
         self._kp = p.rate_p_per_s
         self._ki = p.rate_i_per_s2
         self._kd = p.rate_d
-        self._ilim = p.rate_i_limit_rad_s2
+        ilim = i_limit_rad_s2 if i_limit_rad_s2 is not None else p.rate_i_limit_rad_s2
+        self._ilim = math.inf if ilim is None else ilim
         self.integral = 0.0
         self._prev_rate: float | None = None
         self.saturated = False

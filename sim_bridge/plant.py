@@ -62,7 +62,9 @@ class PlantParams:
     g: float = G
     """Gravitational acceleration [m/s^2], >= 0."""
     eps: float = 0.0
-    """Coupling between the pitch torque and the lateral force (Eqs. 2-3) [1/m], any finite value (0 = Eqs. 5-7)."""
+    """Coupling between the pitch torque and the lateral force (Eqs. 2-3) [1/m], any finite value (0 = Eqs. 5-7),
+    as the paper defines it at its J = 1: with another ``J`` the force is ``eps (1 kg m^2 / J) u2``, the same per
+    angular acceleration (:func:`sim_bridge.pvtol_dynamics.coefficients`)."""
     f_max: float | None = None
     """Per-motor (pair) thrust limit [N], > 0; each motor force is clipped to ``[0, f_max]``. ``None``: no limit at
     all (the ideal model: motor forces may even be negative), the default for the paper scenario."""

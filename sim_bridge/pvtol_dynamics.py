@@ -8,6 +8,8 @@ nose-up positive) and symbols (``u1`` thrust [N], ``u2`` pitch torque [N m], ``m
     m zdd     =  u1 cos(theta) + eps u2 sin(theta)  - kdv zdot  - m g
     J thetadd =  u2                                 - kdw thetadot
 
+(with J != 1, ``eps u2`` reads ``eps (1 kg m^2 / J) u2``: :func:`coefficients`.)
+
 The ``kdv`` / ``kdw`` terms are PX4 SIH's linear drag (``Sih::generate_force_and_torques``), off (exact zeros)
 in the paper's plant. Eq. 8 gives the motor forces: ``u1 = f1 + f2``, ``u2 = l (f1 - f2)``, f1 the FRONT motor (pair);
 a first-order motor lag makes them states: ``f_i' = (f_i_cmd - f_i) / tau``.
@@ -30,15 +32,20 @@ import math
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
-__all__ = ["Coefficients", "coefficients", "accelerations", "rk4_body", "rk4_motors", "lag_stages", "rk4_step"]
+__all__ = ["PAPER_J", "Coefficients", "coefficients", "accelerations", "rk4_body", "rk4_motors", "lag_stages", "rk4_step"]
 
 _sin = math.sin
 _cos = math.cos
 
 
+PAPER_J = 1.0
+"""The paper's J [kg m^2]: the inertia its ``eps`` is defined at (``coefficients``)."""
+
+
 class Coefficients(NamedTuple):
     """The constants of Eqs. 2-4: mass ``m`` [kg], inertia ``J`` [kg m^2], ``g`` [m/s^2], the coupling ``eps``
-    [1/m], linear drag ``kdv`` [N/(m/s)] and ``kdw`` [N m/(rad/s)]."""
+    (lateral force per N m of THIS airframe's torque, ``coefficients``), linear drag ``kdv`` [N/(m/s)] and ``kdw``
+    [N m/(rad/s)]."""
 
     m: float
     J: float
@@ -50,9 +57,16 @@ class Coefficients(NamedTuple):
 
 def coefficients(params, *, drag: bool = True) -> Coefficients:
     """The :class:`Coefficients` of a :class:`sim_bridge.plant.PlantParams` (``drag=False``: the paper's Eqs. 2-4
-    without the SIH drag terms, whatever the params say)."""
+    without the SIH drag terms, whatever the params say).
+
+    ``params.eps`` keeps the paper's meaning at any J: the coupling of the paper's input ``u2`` = ``PAPER_J x
+    thetadd`` (its J = 1 model), i.e. the lateral force is ``eps x PAPER_J x`` the angular acceleration the torque
+    gives. On an airframe with J != 1 the same angular acceleration takes ``J / PAPER_J`` times the torque, so the
+    per-torque coefficient is ``eps x PAPER_J / J`` (exactly ``eps`` at J = 1, the scenario's plant). Taken literally
+    (per N m) on the simulated vehicle's 0.025 / 0.0077 kg m^2 airframes, the eps faults would shrink 40-130x.
+    """
     kv, kw = (params.drag_kdv, params.drag_kdw) if drag else (0.0, 0.0)
-    return Coefficients(params.m, params.J, params.g, params.eps, kv, kw)
+    return Coefficients(params.m, params.J, params.g, params.eps * (PAPER_J / params.J), kv, kw)
 
 
 def accelerations(k: Coefficients, u1: float, u2: float, th: float, xd: float, zd: float, thd: float

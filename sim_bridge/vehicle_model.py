@@ -20,7 +20,7 @@ import math
 
 from interfaces.frames import ned_from_planar, quat_from_euler
 from sim_bridge.airframe import Airframe
-from sim_bridge.attitude_control import PitchRateController
+from sim_bridge.attitude_control import PitchRateController, rate_i_limit
 from sim_bridge.autopilot import Autopilot
 from sim_bridge.config import VehicleConfig
 from sim_bridge.flavours import flavour_by_name
@@ -70,7 +70,12 @@ class VehicleModel:
             plant_params, frame.hover_thrust, state, motors,
             (frame.motor_thrust_expo, frame.motor_spin_min, frame.motor_spin_max),
         )
-        self.controller = PitchRateController(cfg.attitude_control)
+        self._J = frame.autopilot_inertia_kgm2
+        """The torque scale of the attitude loop: the inertia it is tuned for (the true one unless configured)."""
+        f_full = frame.mass_kg * frame.g_m_s2 / (2 * frame.hover_thrust)
+        self._i_limit = rate_i_limit(cfg.attitude_control, self.flavour.name, plant_params.l * f_full / self._J)
+        """The rate integrator's limit: a fraction of full torque, as the autopilots' (``rate_i_limit``)."""
+        self.controller = PitchRateController(cfg.attitude_control, self._i_limit)
         self.psi_line = cfg.psi_line_rad
         self.yaw_line = math.remainder(self.psi_line, math.tau)
         """The yaw telemetry reports without yaw noise: psi_line wrapped to (-pi, pi]."""
@@ -92,14 +97,12 @@ class VehicleModel:
         self.battery = Battery(cfg.battery)
         self._thrust_scale = self.battery.thrust_scale()
         self._mg = plant_params.m * plant_params.g
-        self._J = cfg.airframe.autopilot_inertia_kgm2
         self._fmax = plant_params.f_max
         self._l = plant_params.l
         self._keep_collective = self.flavour.name == "ardupilot"
         """ArduPilot desaturates its mixer keeping the collective (PX4's sequential desaturation, airmode off, ends
         with one motor at each limit for the PVTOL's two motors, which the plant's per-motor clip reproduces)."""
         self._desat = False
-        """The torque scale of the attitude loop: the inertia it is tuned for (the true one unless configured)."""
         self.powered = True
         """False while the autopilot is down (``[sim] reboot_at_s``): motors off, no demand computed."""
         self.boots = 1
@@ -189,7 +192,7 @@ class VehicleModel:
         cfg = self.cfg
         self.t_ns = 0
         self.params = cfg.param_table()
-        self.controller = PitchRateController(cfg.attitude_control)
+        self.controller = PitchRateController(cfg.attitude_control, self._i_limit)
         self.autopilot = Autopilot(
             self.flavour,
             self.params,

@@ -68,7 +68,7 @@ def paired_table(rows) -> list[dict]:
 ERRORS = {
     "hover": ("true / reported hover thrust", ""),
     "mass_kg": ("mass", "kg"),
-    "inertia_kgm2": ("inertia J", "kg m^2"),
+    "inertia_scale": ("inertia J / nominal", ""),
     "eps": ("eps (thrust-torque coupling)", ""),
     "mocap_latency_ms": ("mocap latency", "ms"),
     "mavlink_loss": ("MAVLink loss (each way)", ""),
@@ -85,7 +85,7 @@ def error_magnitudes(row: dict) -> dict[str, float]:
     return {
         "hover": air.get("hover_thrust", REPORTED_HOVER) / REPORTED_HOVER,
         "mass_kg": air.get("mass_kg", 1.0),
-        "inertia_kgm2": air.get("inertia_kgm2", 1.0),
+        "inertia_scale": air.get("inertia_scale", air.get("inertia_kgm2", 1.0)),
         "eps": air.get("eps", 0.0),
         "mocap_latency_ms": 1e3 * mocap.get("latency_s", 0.0),
         "mavlink_loss": relay.get("loss_up", 0.0),

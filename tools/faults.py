@@ -12,9 +12,10 @@ Model errors are set up so that each one is exactly one error:
 - ``mass+20%``: a 1.2 kg vehicle with the same motors (true hover thrust 0.6), reporting the nominal 0.5 hover
   thrust; the laws keep ``m = 1 kg``. The force reaches the vehicle exactly as commanded; the mass is wrong.
 - ``eps+-0.05``: the plant's thrust/torque coupling, which the laws (except where they model it) ignore.
-- ``inertia+-50%``: true J 1.5 / 0.5 kg m^2 while the laws *and* the emulated autopilot's attitude loop assume 1
-  (``airframe.tuned_inertia_kgm2 = 1``): the pitch loop runs 1/1.5 (2x) as fast as tuned. (With the autopilot tuned
-  for the true J, its inner loop hides the error from the laws entirely.)
+- ``inertia+-50%``: true J 1.5 / 0.5 x the flavour's airframe (``airframe.inertia_scale``) while the emulated
+  autopilot's attitude loop stays tuned for the nominal one (and the laws keep the paper's J = 1 in their model): the
+  pitch loop runs 1/1.5 (2x) as fast as tuned. (With the autopilot tuned for the true J, its inner loop hides the
+  error from the laws entirely.)
 - ``weak-motor-front-80%``: the front motor pair delivers 80 % of its command (``airframe.motor_efficiency``); the
   autopilot's rate integrator absorbs the torque, the lost lift (~11 % at hover) is the altitude loop's.
 
@@ -98,8 +99,8 @@ def fault_matrix() -> list[Fault]:
         _model("mass-20%", mass=0.8, hover=0.4),
         _model("eps+0.05", eps=0.05),
         _model("eps-0.05", eps=-0.05),
-        Fault("inertia+50%", {"airframe": {"inertia_kgm2": 1.5, "tuned_inertia_kgm2": 1.0}}),
-        Fault("inertia-50%", {"airframe": {"inertia_kgm2": 0.5, "tuned_inertia_kgm2": 1.0}}),
+        Fault("inertia+50%", {"airframe": {"inertia_scale": 1.5}}),
+        Fault("inertia-50%", {"airframe": {"inertia_scale": 0.5}}),
         Fault("weak-motor-front-80%", {"airframe": {"motor_efficiency": [0.8, 1.0]}}),
         Fault("vehicle-reboot", {"sim": {"reboot_at_s": t_drop, "reboot_duration_s": REBOOT_DURATION_S}}),
     ]
@@ -119,7 +120,8 @@ def random_fault(rng: random.Random, index: int) -> Fault:
     is the calibrated one (PX4's hover-thrust estimate) to N(0, 2 %) truncated at +-5 % (the laws' altitude loop of
     Eq. 9 has no integral action, so the lift error is the one that matters: +-20 % failed every law), the mass
     (battery, payload) +-10 % with that calibration (so it scales nothing but the motor limit: the thrust map goes
-    through the hover thrust), the inertia +-20 % with the autopilot tuned for J = 1, eps +-0.03, mocap latency
+    through the hover thrust), the inertia +-20 % of the flavour's airframe with the autopilot tuned for the nominal one
+    (``airframe.inertia_scale``), eps +-0.03, mocap latency
     5-30 ms at 100/120/240 Hz, MAVLink loss 0-5 %. The episodic faults come with the probabilities of ``MC_P``.
     """
     loss = rng.choice([0.0, 0.0, 0.0, 0.01, 0.02, 0.05])
@@ -131,7 +133,7 @@ def random_fault(rng: random.Random, index: int) -> Fault:
     eps = rng.uniform(-0.03, 0.03)
     mocap: dict = {"latency_s": round(latency, 4), "rate_hz": rate, "seed": index}
     airframe: dict = {"mass_kg": round(mass, 4), "hover_thrust": round(REPORTED_HOVER * hover_scale, 4),
-                      "inertia_kgm2": round(inertia, 4), "tuned_inertia_kgm2": 1.0, "eps": round(eps, 4)}
+                      "inertia_scale": round(inertia, 4), "eps": round(eps, 4)}
     vehicle: dict = {"mocap": mocap, "airframe": airframe, "params": [["MPC_THR_HOVER", REPORTED_HOVER]]}
     tags = []
     t0 = dropout_start_s()

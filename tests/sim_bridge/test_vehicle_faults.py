@@ -54,7 +54,7 @@ def test_fault_options_from_toml_mapping():
     )
     p = cfg.airframe.plant_params()
     assert p.motor_efficiency == (0.8, 1.0) and p.weak_motor and p.J == 1.5
-    assert cfg.airframe.autopilot_inertia_kgm2 == 1.0
+    assert cfg.true_airframe.autopilot_inertia_kgm2 == 1.0
     assert AirframeConfig(inertia_kgm2=1.5).autopilot_inertia_kgm2 == 1.5  # tuned for the airframe it flies
     assert cfg.sim == SimConfig(reboot_at_s=12.0, reboot_duration_s=2.5)
     assert MocapConfig().occlusion_rate_hz == 0.0 and not AirframeConfig().plant_params().weak_motor
@@ -110,7 +110,9 @@ def test_the_attitude_loop_absorbs_a_weak_motor_but_the_lift_is_lost():
     # OFFBOARD with no setpoint yet: the emulated autopilot holds level at the REPORTED hover thrust (open loop in z)
     sim = _hover_sim(1.0, motor_efficiency=(0.8, 1.0))
     af = sim.airframe
-    assert not af.on_ground and abs(af.th) < 0.005 and abs(af.thd) < 0.01  # the attitude loop holds level ...
+    # ... within 3 deg after 1 s: on the real airframe (J 0.025 kg m^2) the weak motor costs 8.7 rad/s^2, which the
+    # rate integrator (10/s^2) takes seconds to carry (it held 0.3 deg at the paper's J = 1)
+    assert not af.on_ground and abs(af.th) < 0.05 and abs(af.thd) < 0.05 and sim.controller.integral > 3.0
     assert af.f1 == pytest.approx(af.f2, rel=0.02) and sim.u2_cmd > 0  # ... asking more of the weak front motor
     assert af.f1 + af.f2 < 0.92 * af.params.m * af.params.g  # ~11 % of the lift is lost: it sinks
     assert af.zd < -0.5
@@ -128,7 +130,7 @@ def _pitch_step(airframe: dict, t_s: float = 0.4) -> list[float]:
     out = []
     for _ in range(round(t_s / sim.dt)):
         rate_sp = ctrl.rate_setpoint(0.01, af.th)
-        u2 = cfg.airframe.autopilot_inertia_kgm2 * ctrl.angular_accel(rate_sp, af.thd, sim.dt)  # the tuned inertia
+        u2 = sim.frame.autopilot_inertia_kgm2 * ctrl.angular_accel(rate_sp, af.thd, sim.dt)  # the tuned inertia
         af.step(af.params.m * af.params.g, u2, sim.dt)
         out.append(af.th)
     return out
@@ -139,6 +141,8 @@ def test_inertia_error_is_hidden_by_a_tuned_autopilot_and_slows_an_untuned_one()
     tuned = _pitch_step({"inertia_kgm2": 1.5})
     untuned = _pitch_step({"inertia_kgm2": 1.5, "tuned_inertia_kgm2": 1.0})
     light = _pitch_step({"inertia_kgm2": 0.5, "tuned_inertia_kgm2": 1.0})
+    assert _pitch_step({"inertia_scale": 1.5}) == pytest.approx(_pitch_step({"inertia_kgm2": 0.0375,
+                                                                             "tuned_inertia_kgm2": 0.025}), abs=1e-12)
     assert tuned == pytest.approx(nominal, abs=1e-9)
     k = round(0.1 / 0.001)  # 0.1 s after the step
     assert untuned[k] < 0.9 * nominal[k] < 0.9 * light[k]
