@@ -13,8 +13,9 @@ The structure is PX4's ``mc_att_control`` / ``mc_rate_control`` reduced to the P
 Gains are in physical units (1/s, 1/s^2, dimensionless) instead of PX4's normalised-torque units, so they do not
 depend on the airframe: the torque scale is the airframe's nominal ``J`` (``AirframeConfig.autopilot_inertia_kgm2``:
 the flavour's real airframe, ``sim_bridge.airframe_config``), i.e. the emulated autopilot is assumed tuned for the
-airframe it flies unless an ``inertia_scale`` / ``tuned_inertia_kgm2`` says otherwise. A pure law in the house style: gains in, state in, setpoint out; the small integrator state
-lives in :class:`PitchRateController` and ``dt`` is an argument.
+airframe it flies unless an ``inertia_scale`` / ``tuned_inertia_kgm2`` says otherwise; the integrator's limit is a
+fraction of full torque, as in the autopilots (``rate_i_limit``). A pure law in the house style: gains in, state in,
+setpoint out; the small integrator state lives in :class:`PitchRateController` and ``dt`` is an argument.
 """
 
 from __future__ import annotations

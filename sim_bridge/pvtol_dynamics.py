@@ -32,7 +32,8 @@ import math
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
-__all__ = ["PAPER_J", "Coefficients", "coefficients", "accelerations", "rk4_body", "rk4_motors", "lag_stages", "rk4_step"]
+__all__ = ["PAPER_J", "Coefficients", "coefficients", "accelerations", "rk4_body", "rk4_motors", "lag_stages",
+           "rk4_step"]
 
 _sin = math.sin
 _cos = math.cos

@@ -54,7 +54,7 @@ def test_inertia_scale_is_an_error_the_autopilot_is_not_tuned_for():
     for autopilot in ("px4", "ardupilot"):
         nominal = VehicleConfig(autopilot=autopilot).true_airframe
         frame = VehicleConfig(autopilot=autopilot).with_overrides(airframe={"inertia_scale": 1.5}).true_airframe
-        assert frame.plant_params().J == pytest.approx(1.5 * nominal.inertia_kgm2)
+        assert pytest.approx(1.5 * nominal.inertia_kgm2) == frame.plant_params().J
         assert frame.autopilot_inertia_kgm2 == nominal.inertia_kgm2
     tuned = AirframeConfig(inertia_kgm2=0.03, inertia_scale=1.5, tuned_inertia_kgm2=0.045)
     assert tuned.autopilot_inertia_kgm2 == 0.045
