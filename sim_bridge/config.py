@@ -10,7 +10,7 @@ example)::
     psi_line_deg = 0.0               # heading of the flight line (0 = north)
 
     [mavlink]  connstr = "udpout:127.0.0.1:14540", udp_local_port = 14580, tcp_port = 5760, system_id = 1
-    [airframe] mass_kg = 1.0, inertia_kgm2 = 1.0, arm_m = 0.25, motor_tau_s = 0.03, hover_thrust = 0.5
+    [airframe] mass_kg = 1.0, inertia_kgm2 = 0.025, arm_m = 0.2, motor_tau_s = 0.03, hover_thrust = 0.5
     [params]   MOT_THST_HOVER = 0.45, GUID_OPTIONS = 8       # initial MAVLink parameter values
     [sim]      initial_state = [-2.0, 0.0, 1.0, 0.0, 0.0, 0.0], start_in_offboard = true
 
