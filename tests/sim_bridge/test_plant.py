@@ -30,9 +30,10 @@ def test_derivatives_hand_computed_with_eps():
     p = PlantParams(m=1.5, J=0.2, g=9.81, eps=0.1)
     state = (0.3, 0.5, 1.2, -0.4, math.pi / 6, 0.7)
     d = derivatives(state, 12.0, 0.5, p)
-    # m xdd = -u1 sin + eps u2 cos = -6 + 0.05 * 0.8660254 = -5.95669873
-    # m zdd = u1 cos + eps u2 sin - m g = 10.39230485 + 0.025 - 14.715 = -4.29769515
-    assert_allclose(d, (0.5, -5.95669873 / 1.5, -0.4, -4.29769515 / 1.5, 0.7, 2.5), rtol=1e-8)
+    # eps is the paper's (at J = 1): the coupling force is eps (1 kg m^2 / J) u2 = 0.1 * 5 * 0.5 = 0.25 N
+    # m xdd = -u1 sin + 0.25 cos = -6 + 0.25 * 0.8660254 = -5.78349365
+    # m zdd = u1 cos + 0.25 sin - m g = 10.39230485 + 0.125 - 14.715 = -4.19769515
+    assert_allclose(d, (0.5, -5.78349365 / 1.5, -0.4, -4.19769515 / 1.5, 0.7, 2.5), rtol=1e-8)
 
 
 def test_derivatives_eps_zero_is_eqs_5_to_7():
