@@ -221,13 +221,15 @@ def test_geofence_breach_lands(fly):
 
 
 def test_tilt_beyond_the_limit_lands(fly):
-    # NLB through the autopilot's attitude loop (type_mask 7) overshoots: it pitched to 37 deg and crashed with the
-    # default 60 deg limit (docs/flying/the-loop.md, failsafes). A limit just above the 35 deg setpoint envelope
-    # catches it.
+    # NLB through the autopilot's attitude loop (type_mask 7) on an airframe 40x heavier in pitch than the autopilot
+    # is tuned for (the paper's J = 1 kg m^2 on PX4 SIH's tuning for 0.025) overshoots: it pitched to 37 deg and
+    # crashed with the default 60 deg limit (docs/flying/the-loop.md, failsafes). A limit just above the 35 deg
+    # setpoint envelope catches it.
     base = OffboardConfig()
     base = replace(base, attitude=replace(base.attitude, torque_setpoint="attitude"),
                    failsafe=replace(base.failsafe, tilt_limit_deg=36.0))
-    result, summary = fly("nlb", mission=SHORT, base=base, transport="memory")
+    result, summary = fly("nlb", mission=SHORT, base=base, transport="memory",
+                          vehicle={"airframe": {"inertia_scale": 40.0}})
     assert result.outcome == "failsafe", summary
     assert [f["kind"] for f in result.failsafes][0] == "tilt"
     assert "36.0 deg" in result.failsafes[0]["detail"]
