@@ -40,15 +40,17 @@ def run(cfg: OffboardConfig, *, mission: Mission | None = None, log_path: str | 
     ``transport`` / ``session``: a MAVLink transport and a Zenoh-shaped session to use instead of opening
     ``cfg.mavlink.connstr`` and ``cfg.zenoh`` (``tools.memory_flight``: both in memory); the caller closes them.
     """
-    # The loop shares the GIL with the link reader, the Zenoh callback and the log writer: a short switch interval
-    # bounds how long a send waits to get it back (5 ms by default, a whole tick at 250 Hz).
-    sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
     mission = mission if mission is not None else build_mission(cfg.mission)
     path = Path(log_path) if log_path else (Path(cfg.log.path) if cfg.log.path else default_log_path())
     key = load_signing_key(cfg.mavlink.signing_key_file) if cfg.mavlink.signing_key_file else None
     m = cfg.mavlink
     connect = cfg.zenoh.connect or (() if cfg.zenoh.listen else DEFAULT_CONNECT)
     with contextlib.ExitStack() as stack:
+        # The loop shares the GIL with the link reader, the Zenoh callback and the log writer: a short switch interval
+        # bounds how long a send waits to get it back (5 ms by default, a whole tick at 250 Hz). Restored after the
+        # flight: a process that flies in-process (tests, campaigns) must not keep another thread schedule.
+        stack.callback(sys.setswitchinterval, sys.getswitchinterval())
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL_S))
         log = FlightLogWriter.open(path, queue_size=cfg.log.queue_size, flush_interval_s=cfg.log.flush_interval_s,
                                    min_free_bytes=int(cfg.log.min_free_mb * 1024 * 1024), tee=log_tee)
         stack.callback(log.close)

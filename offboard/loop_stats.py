@@ -125,6 +125,10 @@ class LoopStats:
     reaction_ms: Samples = field(default_factory=Samples)
     """Per new pose: arrival -> the first setpoint computed from it leaving the socket (waiting for the next tick
     plus the tick's own time)."""
+    pose_wait_ms: Samples = field(default_factory=Samples)
+    """Per new pose: arrival -> the start of the tick that uses it (``reaction_ms`` less that tick's
+    ``compute_us``): what the trigger decides (``offboard.trigger``): up to a whole period with the fixed-rate
+    ticker, the thread wake-up with the pose trigger."""
     pose_latency_ms: Samples = field(default_factory=Samples)
     """Real time, per new pose: capture -> the first setpoint computed from it leaving the socket (transport +
     reaction: what a new measurement waits before it reaches the autopilot)."""
@@ -144,7 +148,9 @@ def record_timing(stats: LoopStats, tick, runs_law: bool, sent_ns: int | None, c
     if latency_ms is not None and runs_law:
         stats.latency_ms.append(latency_ms)
         if new_pose_rx_ns is not None and not lockstep:
-            stats.reaction_ms.append((sent_ns - new_pose_rx_ns) * 1e-6)
+            reaction_ms = (sent_ns - new_pose_rx_ns) * 1e-6
+            stats.reaction_ms.append(reaction_ms)
+            stats.pose_wait_ms.append(reaction_ms - compute_us * 1e-3)
             stats.pose_latency_ms.append(latency_ms)
     if not lockstep and tick.index > 0:
         stats.jitter_ms.append(tick.late_s * 1e3)

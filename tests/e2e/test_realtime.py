@@ -48,7 +48,10 @@ def test_pose_trigger_sends_each_new_pose_at_once(fly, trigger):
     if trigger == "pose":
         assert result.counters["trigger_pose_ticks"] > 60 * flown_s
         assert st.ticks >= 0.9 * 250 * flown_s  # fed at >= rate_hz between poses
-        assert reaction.percentile(50) < 1.0  # no wait for a tick (the timer's median wait is ~2 ms)
+        # no wait for a tick: the thread wake-up only (the timer's median wait is ~2 ms, half its 4 ms period);
+        # the tick's own work (compute_us) is what the reaction adds, and is issue 13's CPU, not the trigger's
+        assert st.pose_wait_ms.percentile(50) < 0.5
     else:
         assert "trigger_pose_ticks" not in result.counters
-        assert reaction.percentile(50) > 1.0
+        assert st.pose_wait_ms.percentile(50) > 1.0
+    assert len(st.pose_wait_ms) == len(reaction)

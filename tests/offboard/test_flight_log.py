@@ -119,24 +119,51 @@ def test_open_fails_early_naming_the_path(tmp_path):
 
 
 @pytest.mark.realtime  # a wall-clock bound on each call: on a loaded machine a preemption can exceed it
-def test_logging_never_blocks_and_counts_drops(tmp_path):
-    disk = SlowDisk(write_s=0.2, flush_s=0.2, stall_every=0)  # a disk that stalls for 200 ms per write and flush
-    with log_file_fault(disk):
-        log = FlightLogWriter.open(tmp_path / "slow.mcap", queue_size=64)
-        worst = 0.0
-        results = []
-        for k in range(2000):
-            t0 = time.perf_counter()
-            results.append(log.log_tick({"k": k}))
-            worst = max(worst, time.perf_counter() - t0)
-        # Never waits for the disk: one wait would cost a 200 ms stall (a loaded machine may preempt a call for a
-        # few ms).
-        assert worst < 0.025
-        assert log.dropped > 1800 and results.count(False) == log.dropped
-        log.close()
+@pytest.mark.parametrize("switch_s", [None, 0.0005], ids=["default-switch", "flight-switch"])
+def test_logging_never_blocks_and_counts_drops(tmp_path, switch_s):
+    """A disk that stalls 200 ms per write and flush: ``log_tick`` never waits for it, and every record is either
+    written or counted as dropped. Under the interpreter's default thread switch interval and under the flight's
+    (``offboard.fly.SWITCH_INTERVAL_S``: there the writer thread gets the GIL more often and drains more of the
+    queue into its chunk before the disk stalls it, so fewer records are dropped)."""
+    from offboard.fly import SWITCH_INTERVAL_S
+
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(previous if switch_s is None else SWITCH_INTERVAL_S)
+    disk = SlowDisk(write_s=0.2, flush_s=0.2, stall_every=0)
+    try:
+        with log_file_fault(disk):
+            log = FlightLogWriter.open(tmp_path / "slow.mcap", queue_size=64)
+            worst = 0.0
+            results = []
+            for k in range(2000):
+                t0 = time.perf_counter()
+                results.append(log.log_tick({"k": k}))
+                worst = max(worst, time.perf_counter() - t0)
+            # Never waits for the disk: one wait would cost a 200 ms stall (a loaded machine may preempt a call for
+            # a few ms).
+            assert worst < 0.025
+            assert log.dropped > 0 and results.count(False) == log.dropped
+            log.close()
+    finally:
+        sys.setswitchinterval(previous)
     fl = read_flight_log(tmp_path / "slow.mcap")
     assert len(fl.ticks) == 2000 - log.dropped
     assert fl.metadata["pvtol.flight_log"]["dropped"] == str(log.dropped)
+
+
+def test_a_flight_restores_the_thread_switch_interval(tmp_path):
+    """``offboard.fly.run`` shortens the switch interval for the flight only: a process that flies in-process (a
+    test, a campaign worker) gets its own thread schedule back."""
+    from tools import faults as F
+
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(0.004)  # not the interpreter's default, not the flight's
+    try:
+        F.fly_faulted("hsc", F.FAULTS["nominal"], quick=True, out_dir=tmp_path, transport="memory",
+                      max_duration_s=1.0)
+        assert sys.getswitchinterval() == pytest.approx(0.004)
+    finally:
+        sys.setswitchinterval(previous)
 
 
 def test_write_error_stops_the_writer_not_the_loop(tmp_path):

@@ -14,7 +14,7 @@ def _flight(trigger, p50, p99, overruns, pose_ticks):
     return {"trigger": trigger, "outcome": "completed", "ticks": 7000, "pose_ticks": pose_ticks,
             "overruns": overruns, "pose_latency_ms": _s(p50, p99), "latency_ms": _s(4.0, 9.0),
             "transport_ms": _s(0.2, 1.0), "reaction_ms": _s(None if p50 is None else p50 - 0.2, p99),
-            "jitter_ms": _s(0.0, 0.1),
+            "pose_wait_ms": _s(None if p50 is None else 0.05, p99), "jitter_ms": _s(0.0, 0.1),
             "compute_us": _s(150.0, 400.0), "cpu_us_per_tick": 500.0, "cpu_load_pct": 12.0, "log_dropped": 0}
 
 
@@ -37,4 +37,5 @@ def test_the_table_has_a_block_per_trigger_and_the_targets_line():
     assert "2 busy processes, load average 1.50 -> 2.50" in text
     assert "[loop] trigger = 'pose'" in text and "[loop] trigger = 'timer'" in text
     assert "(3600 on a pose)" in text
+    assert "wait input -> start of the tick using it" in text
     assert "targets (pose trigger, capture -> setpoint): p50_ms 0.35 (<= 0.4: met)" in text
