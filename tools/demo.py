@@ -197,6 +197,10 @@ def _pct(values, q: float) -> float | None:
     return float(np.percentile(values, q)) if len(values) else None
 
 
+def _p50_p99_max(samples) -> dict:
+    return {"p50": samples.percentile(50), "p99": samples.percentile(99), "max": samples.max()}
+
+
 def summarize(result: FlightResult, *, controller: str, params: str, rate_hz: float, autopilot: str,
               lockstep: bool, wall_s: float) -> dict:
     sig = signals(result)
@@ -216,8 +220,12 @@ def summarize(result: FlightResult, *, controller: str, params: str, rate_hz: fl
             "rate_hz": rate_hz,
             "ticks": result.stats.ticks,
             "overruns": result.stats.overruns,
-            "latency_ms": {"p50": lat.percentile(50), "p99": lat.percentile(99), "max": lat.max()},
+            "latency_ms": _p50_p99_max(lat),
             "compute_us_p50": result.stats.compute_us.percentile(50),
+            # real time only (empty in lockstep): per new pose, capture -> first setpoint using it, and its wait
+            # for a tick (``offboard.loop_stats``)
+            "pose_latency_ms": _p50_p99_max(result.stats.pose_latency_ms),
+            "pose_wait_ms": _p50_p99_max(result.stats.pose_wait_ms),
         },
         "mission_time_s": float(sig["t"][-1]) if len(sig["t"]) else 0.0,
         "wall_s": wall_s,

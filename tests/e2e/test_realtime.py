@@ -55,3 +55,5 @@ def test_pose_trigger_sends_each_new_pose_at_once(fly, trigger):
         assert "trigger_pose_ticks" not in result.counters
         assert st.pose_wait_ms.percentile(50) > 1.0
     assert len(st.pose_wait_ms) == len(reaction)
+    assert summary["loop"]["pose_wait_ms"]["p50"] == st.pose_wait_ms.percentile(50)  # `pvtol fly --json` has it
+    assert summary["loop"]["pose_latency_ms"]["p99"] == st.pose_latency_ms.percentile(99)
