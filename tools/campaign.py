@@ -22,6 +22,7 @@ import logging
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import CancelledError
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -213,20 +214,38 @@ def run_campaign(campaign: Campaign, *, out_dir: str | Path = "out/faults", resu
     return CampaignRun(rows, path, len(pending), resumed, time.perf_counter() - t0, n_workers)
 
 
+DASK_TIMEOUTS = {"distributed.comm.timeouts.tcp": "600s", "distributed.comm.timeouts.connect": "120s"}
+"""A campaign runs for hours next to other work, often niced: with distributed's default 30 s TCP timeout a starved
+scheduler or worker is declared dead (``[Errno 110] Connection timed out`` on loopback, every running flight
+cancelled). Flights are minutes long; a peer that answers within 10 minutes is alive. Set in this process, and in
+the LocalCluster's workers through their nannies; a ``--scheduler`` cluster's processes keep their own settings."""
+
+
+class ClusterLost(ConnectionError):
+    """The Dask scheduler or its connection went away mid-campaign: the flights saved so far stay in the results
+    file; re-running the same command resumes from them."""
+
+
 def _fly_on_dask(pending: list[dict], campaign: Campaign, out: str, workers: int | None, scheduler: str | None,
                  done: Callable[[dict], None]) -> int:
+    import dask
     from distributed import Client, LocalCluster, as_completed
 
-    with contextlib.ExitStack() as stack:
+    with dask.config.set(DASK_TIMEOUTS), contextlib.ExitStack() as stack:
+        # its reconnect logs each failure with a traceback; ClusterLost below is the one line that says it
+        client_log = logging.getLogger("distributed.client")
+        stack.callback(client_log.setLevel, client_log.level)
+        client_log.setLevel(logging.CRITICAL)
         if scheduler:
-            client = stack.enter_context(Client(scheduler, timeout="10s"))
+            client = Client(scheduler, timeout="10s")
         else:
             import os
 
             n = workers or os.cpu_count() or 1
             cluster = stack.enter_context(LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                                        dashboard_address=":0", silence_logs=logging.ERROR))
-            client = stack.enter_context(Client(cluster))
+            client = Client(cluster)
+        stack.callback(_close_quietly, client)
         client.register_plugin(PortsPlugin())
         n_workers = len(client.scheduler_info()["workers"])
         futures = [client.submit(fly_task, task, campaign, out, key=f"flight-{campaign_key(campaign.spec())}-"
@@ -234,10 +253,23 @@ def _fly_on_dask(pending: list[dict], campaign: Campaign, out: str, workers: int
         try:
             for fut in as_completed(futures):
                 done(fut.result())
+        except (OSError, CancelledError) as exc:  # CancelledError: "scheduler-connection-lost"
+            with contextlib.suppress(Exception):
+                client.cancel(futures)
+            raise ClusterLost(f"lost the Dask scheduler ({type(exc).__name__}: {exc}); the flights done so far are "
+                              "saved: run the same command again to resume") from None
         except BaseException:
-            client.cancel(futures)
+            with contextlib.suppress(Exception):
+                client.cancel(futures)
             raise
     return n_workers
+
+
+def _close_quietly(client) -> None:
+    """Close the client; after a lost scheduler distributed's own close can fail (e.g. "dictionary changed size
+    during iteration" in its reconnect, distributed 2026.11): the results are already saved, so that is not news."""
+    with contextlib.suppress(Exception):
+        client.close(timeout=30)
 
 
 # ---------------------------------------------------------------------------------------------------- progress

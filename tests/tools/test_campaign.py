@@ -203,3 +203,46 @@ def test_sigterm_ends_a_cluster_campaign_cleanly(tmp_path):
             proc.kill()
     rows = [json.loads(line) for line in results.read_text().splitlines()[1:]]
     assert rows and all(r["outcome"] != "error" for r in rows)
+
+
+@pytest.mark.slow
+def test_a_lost_scheduler_ends_the_campaign_with_one_line_and_keeps_its_rows(tmp_path, tcp_port):
+    """The scheduler of a ``--scheduler`` cluster dies mid-campaign (SIGKILL, as the OOM killer would): ``pvtol
+    faults`` says so in one line (no traceback: distributed's own reconnect fails noisily, distributed 2026.11), exits
+    2, and the rows written before stay for the resume (``tools.campaign.ClusterLost``)."""
+    import shutil
+
+    dask = shutil.which("dask", path=str(Path(sys.executable).parent)) or "dask"
+    address = f"tcp://127.0.0.1:{tcp_port}"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    results = tmp_path / "r.jsonl"
+    log = open(tmp_path / "dask.log", "wb")  # noqa: SIM115 - closed below
+    scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", address.rsplit(":", 1)[1],
+                                  "--dashboard-address", ":0"], stdout=log, stderr=subprocess.STDOUT, env=env)
+    worker = subprocess.Popen([dask, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
+                               "--local-directory", str(tmp_path)], stdout=log, stderr=subprocess.STDOUT, env=env)
+    proc = None
+    try:
+        proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "faults", "--controller", "ns", "--monte-carlo",
+                                 "4", "--quick", "--scheduler", address, "--no-progress", "--out", str(tmp_path),
+                                 "--results", str(results)], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE)
+        deadline = time.monotonic() + HANG_GUARD_S
+        while time.monotonic() < deadline and proc.poll() is None:
+            if results.exists() and len(results.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.1)
+        assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+        scheduler.kill()
+        assert proc.wait(300) == 2  # a hang guard: the client's close after the loss
+        err = proc.stderr.read().decode()
+    finally:
+        for p in (proc, worker, scheduler):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(10)
+        log.close()
+    assert "Traceback" not in err, err[-3000:]
+    assert "pvtol faults: error: lost the Dask scheduler" in err and "run the same command again to resume" in err
+    rows = [json.loads(line) for line in results.read_text().splitlines()[1:]]
+    assert 1 <= len(rows) < 4 and all(r["outcome"] != "error" for r in rows)
