@@ -33,7 +33,7 @@ class LoopConfig:
     """``[loop]``: ``trigger`` = ``"pose"`` (a tick per new pose, fed at ``rate_hz`` between poses) or ``"timer"``
     (fixed-rate ticks at ``rate_hz``). Real time only; lockstep ticks on the vehicle's sync."""
 
-    trigger: str = "timer"
+    trigger: str = "pose"  # at least as good as "timer" in every real-SITL flight (docs/flying/the-loop.md)
 
     def __post_init__(self) -> None:
         if self.trigger not in TRIGGERS:
