@@ -80,6 +80,55 @@ class Command:
         return all(map(math.isfinite, values))
 
 
+# Faster __init__s for the three records above, built every loop tick (the estimate's state, the mission's reference,
+# the law's command). The __init__ a frozen dataclass writes stores each field with object.__setattr__, which looks
+# the slot up by name on every call; these call the slots' own setters (what that lookup finds) directly: the same
+# instance, ~2x cheaper (~7 -> ~4 us for a PlanarState on the loaded 2-core VM). Same signatures and defaults
+# (tests/controllers/test_controllers_types.py checks them against the dataclass's own).
+def _slot_setters(cls) -> tuple:
+    return tuple(cls.__dict__[name].__set__ for name in cls.__slots__)
+
+
+_PS = _slot_setters(PlanarState)
+_REF = _slot_setters(Reference)
+_CMD = _slot_setters(Command)
+
+
+def _planar_state_init(self, x: float, xdot: float, z: float, zdot: float, theta: float, thetadot: float) -> None:
+    _PS[0](self, x)
+    _PS[1](self, xdot)
+    _PS[2](self, z)
+    _PS[3](self, zdot)
+    _PS[4](self, theta)
+    _PS[5](self, thetadot)
+
+
+def _reference_init(self, x_d: float, z_d: float, xdot_d: float = 0.0, xddot_d: float = 0.0, x3dot_d: float = 0.0,
+                    x4dot_d: float = 0.0, zdot_d: float = 0.0, zddot_d: float = 0.0, z3dot_d: float = 0.0) -> None:
+    _REF[0](self, x_d)
+    _REF[1](self, z_d)
+    _REF[2](self, xdot_d)
+    _REF[3](self, xddot_d)
+    _REF[4](self, x3dot_d)
+    _REF[5](self, x4dot_d)
+    _REF[6](self, zdot_d)
+    _REF[7](self, zddot_d)
+    _REF[8](self, z3dot_d)
+
+
+def _command_init(self, u1: float, u2: float, theta_d: float | None = None, thetadot_d: float | None = None) -> None:
+    _CMD[0](self, u1)
+    _CMD[1](self, u2)
+    _CMD[2](self, theta_d)
+    _CMD[3](self, thetadot_d)
+
+
+for _cls, _init in ((PlanarState, _planar_state_init), (Reference, _reference_init), (Command, _command_init)):
+    _init.__qualname__ = f"{_cls.__qualname__}.__init__"
+    _cls.__init__ = _init
+del _cls, _init
+
+
 @runtime_checkable
 class ControlLaw(Protocol):
     """A control law: pure ``(t, state, reference, params) -> Command``.

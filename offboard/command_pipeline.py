@@ -228,9 +228,9 @@ class CommandPipeline:
             sp = self._rates_setpoint(est, att, pitch.thetadot_ref + lead, thrust)
         elif cmd.theta_d is None and mode == "attitude_rates":
             rates = body_rates_from_euler_rates(att.roll, att.pitch, 0.0, pitch.thetadot_ref, 0.0)
-            sp = AttitudeSetpoint.attitude_rates_thrust(att.q_frd_ned, rates, thrust)
+            sp = AttitudeSetpoint.built_attitude_rates_thrust(att.q_frd_ned, rates, thrust)
         else:
-            sp = AttitudeSetpoint.attitude_thrust(att.q_frd_ned, thrust)
+            sp = AttitudeSetpoint.built_attitude_thrust(att.q_frd_ned, thrust)
         accel = self._model_acceleration(est, thr.thrust, roll_true, theta_true) if reckon else None
         return PipelineOutput(cmd, sp, thr.clamped, pitch.theta_ref, error, accel)
 
@@ -253,4 +253,4 @@ class CommandPipeline:
         roll_rate = k * (att.roll - est.roll)
         yaw_rate = k * math.remainder(att.yaw - est.yaw, 2 * math.pi)
         rates = body_rates_from_euler_rates(est.roll, est.state.theta, roll_rate, pitch_rate, yaw_rate)
-        return AttitudeSetpoint.body_rates_thrust(rates, thrust, att.q_frd_ned)
+        return AttitudeSetpoint.built_body_rates_thrust(rates, thrust, att.q_frd_ned)

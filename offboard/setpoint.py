@@ -134,6 +134,46 @@ class AttitudeSetpoint:
         """Level attitude at heading ``yaw``, thrust 0: what is streamed before arming and on the ground."""
         return cls.from_euler(0.0, 0.0, yaw, 0.0)
 
+    @classmethod
+    def built_attitude_thrust(cls, q_frd_ned: Quat, thrust: float) -> AttitudeSetpoint:
+        """``attitude_thrust`` for values the command pipeline computed (a 4-tuple of floats, a float thrust): the
+        same setpoint, or the same ``ValueError``, without the checks such values pass by construction (see
+        ``_built``). Input from outside the loop goes through the validating constructors."""
+        return cls._built(q_frd_ned, thrust, None, TYPE_MASK_ATTITUDE_THRUST)
+
+    @classmethod
+    def built_body_rates_thrust(cls, body_rates_frd: Rates, thrust: float, q_frd_ned: Quat) -> AttitudeSetpoint:
+        """``body_rates_thrust`` for values the command pipeline computed (``built_attitude_thrust``)."""
+        return cls._built(q_frd_ned, thrust, body_rates_frd, TYPE_MASK_RATES_THRUST)
+
+    @classmethod
+    def built_attitude_rates_thrust(cls, q_frd_ned: Quat, body_rates_frd: Rates, thrust: float) -> AttitudeSetpoint:
+        """``attitude_rates_thrust`` for values the command pipeline computed (``built_attitude_thrust``)."""
+        return cls._built(q_frd_ned, thrust, body_rates_frd, TYPE_MASK_ATTITUDE_RATES_THRUST)
+
+    @classmethod
+    def _built(cls, q: Quat, thrust: float, rates: Rates | None, mask: int) -> AttitudeSetpoint:
+        """The pipeline's setpoint every tick. The validating path converts and checks every value twice (once to
+        normalise, once in ``__post_init__``): ~50 us a tick on the loaded 2-core VM, a tenth of a tick's compute.
+        Here the values are stored as they are when a few cheap tests prove that the validating path would store
+        exactly them (a finite, non-zero quaternion whose normalised components are Python floats with a norm within
+        tolerance, a float thrust in range, three finite rates); anything else takes that path, so the result (or
+        the error) is always the same."""
+        if len(q) == 4 and type(thrust) is float and 0.0 <= thrust <= 1.0 and (
+                rates is None or (len(rates) == 3 and all(map(math.isfinite, rates)))):
+            w, x, y, z = q
+            if 0.0 < w * w + x * x + y * y + z * z < math.inf:  # else zero, NaN or inf: the validating path's error
+                qn = quat_normalize(q)  # the validating path's own normalisation (same bits)
+                w, x, y, z = qn
+                if (type(w) is float and type(x) is float and type(y) is float and type(z) is float
+                        and abs(math.sqrt(w * w + x * x + y * y + z * z) - 1.0) <= UNIT_QUATERNION_TOLERANCE):
+                    sp = object.__new__(cls)
+                    _set_dict(sp, "__dict__", {"q_frd_ned": qn, "thrust": thrust,
+                                   "body_rates_frd": None if rates is None else tuple(map(float, rates)),
+                                   "type_mask": mask})
+                    return sp
+        return cls(_normalized(q), thrust, None if rates is None else tuple(rates), mask)
+
     @property
     def ignores_attitude(self) -> bool:
         return bool(self.type_mask & TYPE_MASK_ATTITUDE_IGNORE)
@@ -150,6 +190,9 @@ class AttitudeSetpoint:
             "body_rates_frd": None if self.body_rates_frd is None else list(self.body_rates_frd),
             "type_mask": self.type_mask,
         }
+
+
+_set_dict = object.__setattr__  # with "__dict__": every field in one call (interfaces.records)
 
 
 def _normalized(q: Quat) -> Quat:

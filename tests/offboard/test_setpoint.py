@@ -93,3 +93,40 @@ def test_frozen_and_as_dict():
         sp.thrust = 0.9  # type: ignore[misc]
     assert sp.as_dict() == {"q_frd_ned": [1.0, 0.0, 0.0, 0.0], "thrust": 0.4, "body_rates_frd": [0.1, 0.2, 0.3],
                             "type_mask": 128}
+
+
+def _outcome(fn, *args):
+    try:
+        sp = fn(*args)
+    except ValueError as exc:
+        return ("error", str(exc))
+    return ("ok", sp, tuple(type(v) for v in sp.q_frd_ned), type(sp.thrust), vars(sp))
+
+
+_BUILT_QUATS = [(1.0, 0.0, 0.0, 0.0), (0.99, 0.01, 0.1, 0.0), (2.0, 0.0, 0.0, 0.0), (1, 0, 0, 0), [0.5, 0.5, 0.5, 0.5],
+                (0.0, 0.0, 0.0, 0.0), (math.nan, 0.0, 0.0, 1.0), (math.inf, 0.0, 0.0, 0.0), (1e200, 1e200, 0.0, 0.0),
+                (1e-200, 0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0, 0.0), (1.0000001, 0.0, 0.0, 0.0)]
+_BUILT_THRUSTS = [0.0, 0.5, 1.0, 1, -0.1, 1.1, math.nan, True]
+_BUILT_RATES = [(0.1, -0.2, 0.3), (0, 0, 1), (math.nan, 0.0, 0.0), (0.1, 0.2), [0.1, 0.2, 0.3]]
+
+
+@pytest.mark.parametrize("q", _BUILT_QUATS)
+@pytest.mark.parametrize("thrust", _BUILT_THRUSTS)
+def test_built_constructors_equal_the_validating_ones(q, thrust):
+    """The pipeline's fast constructors store exactly what the validating ones do, or raise the same error."""
+    assert _outcome(AttitudeSetpoint.built_attitude_thrust, q, thrust) == _outcome(
+        AttitudeSetpoint.attitude_thrust, q, thrust)
+    for rates in _BUILT_RATES:
+        assert _outcome(AttitudeSetpoint.built_body_rates_thrust, rates, thrust, q) == _outcome(
+            AttitudeSetpoint.body_rates_thrust, rates, thrust, q)
+        assert _outcome(AttitudeSetpoint.built_attitude_rates_thrust, q, rates, thrust) == _outcome(
+            AttitudeSetpoint.attitude_rates_thrust, q, rates, thrust)
+
+
+def test_built_constructor_stores_python_floats_of_numpy_input():
+    np = pytest.importorskip("numpy")
+    q = tuple(np.float64(v) for v in (0.99, 0.01, 0.1, 0.0))
+    assert _outcome(AttitudeSetpoint.built_attitude_thrust, q, 0.5) == _outcome(AttitudeSetpoint.attitude_thrust, q,
+                                                                                0.5)
+    sp = AttitudeSetpoint.built_attitude_thrust(q, np.float64(0.5))
+    assert all(type(v) is float for v in sp.q_frd_ned) and type(sp.thrust) is float
