@@ -82,11 +82,13 @@ class FlightState(enum.Enum):
         return self in _LAW_STATES
 
 
-_LAW_STATES = frozenset({FlightState.TAKEOFF, FlightState.MISSION, FlightState.LAND})
-_SETPOINT_STATES = frozenset({FlightState.STREAM_IDLE, FlightState.ARMING, FlightState.ENTER_OFFBOARD,
-                              FlightState.TAKEOFF, FlightState.MISSION, FlightState.LAND, FlightState.SPOOL_DOWN,
-                              FlightState.DISARM, FlightState.FAILSAFE_LAND, FlightState.STOPPING})
-_PREFLIGHT = frozenset({FlightState.STREAM_IDLE, FlightState.ARMING, FlightState.ENTER_OFFBOARD})
+# Tuples, not frozensets: the loop tests membership several times a tick, and an Enum member's __hash__ is Python code
+# (enum.py) while a tuple's `in` compares identities in C (~2x cheaper).
+_LAW_STATES = (FlightState.TAKEOFF, FlightState.MISSION, FlightState.LAND)
+_SETPOINT_STATES = (FlightState.STREAM_IDLE, FlightState.ARMING, FlightState.ENTER_OFFBOARD,
+                    FlightState.TAKEOFF, FlightState.MISSION, FlightState.LAND, FlightState.SPOOL_DOWN,
+                    FlightState.DISARM, FlightState.FAILSAFE_LAND, FlightState.STOPPING)
+_PREFLIGHT = (FlightState.STREAM_IDLE, FlightState.ARMING, FlightState.ENTER_OFFBOARD)
 _WHO_FLIES = {FlightState.PILOT_OVERRIDE: "pilot", FlightState.FAILSAFE_LAND: "autopilot's LAND"}
 
 

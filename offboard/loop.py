@@ -39,11 +39,12 @@ from offboard.stream_requests import StreamRequests, required_streams
 from offboard.vehicle_prep import prepare_vehicle
 
 S = FlightState
-_REQUEST_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE})
+# Tuples, not frozensets, for the per-tick membership tests (offboard.flight_state: an Enum's __hash__ is Python code).
+_REQUEST_STATES = (S.WAIT_INPUTS, S.STREAM_IDLE)
 """States in which missing streams are (re-)requested: before arming, where a command job delays nothing."""
-_GROUND_STATES = frozenset({S.WAIT_INPUTS, S.STREAM_IDLE, S.ARMING})
+_GROUND_STATES = (S.WAIT_INPUTS, S.STREAM_IDLE, S.ARMING)
 """States in which a disarmed vehicle's mocap altitude is the ground reference."""
-_AIRBORNE = frozenset({S.TAKEOFF, S.MISSION, S.LAND})
+_AIRBORNE = (S.TAKEOFF, S.MISSION, S.LAND)
 
 
 class OffboardLoop:
@@ -115,6 +116,8 @@ class OffboardLoop:
         self._prev_failsafe_names: tuple[str, ...] = ()
         self._was_armed = False
         self._last_sp: AttitudeSetpoint | None = None
+        self._idle_sp = AttitudeSetpoint.idle(cfg.psi_line)
+        """The idle setpoint (frozen; the same every tick it is streamed): built once."""
         self._spool = (0.0, 0.0)  # (thrust, yaw) when SPOOL_DOWN began
         self._disarm_steps: set[str] = set()
 
@@ -443,7 +446,7 @@ class OffboardLoop:
                 sp = fallback_descent_setpoint(self.hover_thrust, yaw, self.cfg.failsafe.fallback_thrust_ratio, zdot)
                 return sp, None, None, None, False
             # LAND accepted (or pending): the autopilot flies; lockstep still answers its sync.
-            return (AttitudeSetpoint.idle(yaw) if self.lockstep else None), None, None, None, False
+            return (self._idle_sp if self.lockstep else None), None, None, None, False
         if state is S.SPOOL_DOWN:
             thrust0, yaw0 = self._spool
             sp = spool_down_setpoint(thrust0, self.fsm.time_in_state(t), self.cfg.sequence.spool_down_s, yaw0)
@@ -458,7 +461,7 @@ class OffboardLoop:
         if state.sends_setpoints or self.lockstep:
             # Idle stream (level, thrust 0). In lockstep every sync is answered; a vehicle that is not in
             # offboard (pilot override, before arming) does not act on it.
-            return AttitudeSetpoint.idle(yaw), None, None, None, False
+            return self._idle_sp, None, None, None, False
         return None, None, None, None, False
 
     def _law_setpoint(self, state: FlightState, t: float, dt: float, est: PlanarEstimate):
