@@ -9,8 +9,8 @@ Topics, message encoding ``json``, schemas ``jsonschema`` (so Foxglove opens the
 - ``/mocap/<body>/pose`` (``pvtol.MocapPose``, the mocap log's schema): every pose as received.
 
 Never blocking the loop: ``log_tick`` / ``log_event`` / ``log_pose`` / ``log_config`` only put the message on a
-bounded queue (``put_nowait``); when it is full the message is dropped and counted (``dropped``). A background
-thread encodes, writes and flushes. Pass each call a fresh dict: it is encoded later, on the writer thread.
+bounded queue (a ``deque``, never waited on); when it is full the message is dropped and counted (``dropped``). A
+background thread encodes, writes and flushes. Pass each call a fresh dict: it is encoded later, on the writer thread.
 
 Crash rule (SIGKILL loses at most ~0.2 s): the file is chunked MCAP and the writer thread closes the open chunk and
 hands it to the OS (``Writer.flush`` = finish chunk + ``file.flush()``; no fsync: a killed *process* loses nothing
@@ -34,10 +34,10 @@ import errno
 import json
 import math
 import os
-import queue
 import shutil
 import threading
 import time
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -142,7 +142,12 @@ class FlightLogWriter:
         view, ``tools.foxglove_live``), called on the writer thread; it must not raise."""
         self._file = file
         self._mcap = writer
-        self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
+        # A deque, not a queue.Queue: the loop queues two or three messages a tick, and Queue.put (a lock, a
+        # condition, a notify, all Python code) was ~2 % of a tick; deque.append/popleft are atomic C calls, and
+        # the writer never blocks on the queue (it sleeps on _wake). The bound is checked before each append (with
+        # several producing threads it may be passed by one message each).
+        self._queue: deque = deque()
+        self._queue_size = queue_size
         self._flush_interval_s = flush_interval_s
         self._wake = threading.Event()  # set early when the queue fills up, and on close
         self._batch_wake = max(1, queue_size // 4)
@@ -217,15 +222,14 @@ class FlightLogWriter:
             self._dropped_full += 1
             return False
         t = time.time_ns() if log_time_ns is None else int(log_time_ns)
-        try:
-            self._queue.put_nowait((topic, payload, t, t if publish_time_ns is None else int(publish_time_ns), seq))
-            self._since_wake += 1
-            if self._since_wake >= self._batch_wake:  # queue filling up: wake the writer before its flush time
-                self._since_wake = 0
-                self._wake.set()
-        except queue.Full:
+        if len(self._queue) >= self._queue_size:
             self._dropped_full += 1
             return False
+        self._queue.append((topic, payload, t, t if publish_time_ns is None else int(publish_time_ns), seq))
+        self._since_wake += 1
+        if self._since_wake >= self._batch_wake:  # queue filling up: wake the writer before its flush time
+            self._since_wake = 0
+            self._wake.set()
         self.queued += 1
         return True
 
@@ -282,13 +286,13 @@ class FlightLogWriter:
                 # ~1/flush_interval times a second rather than at every loop tick (the loop's sends wait less);
                 # a queue filling up, or close(), wakes it early.
                 wait = last_flush + interval - time.monotonic()
-                if wait > 0 and self._queue.qsize() < self._batch_wake:
+                if wait > 0 and len(self._queue) < self._batch_wake:
                     self._wake.wait(wait)
                     self._wake.clear()
                 while True:  # drain what is queued now, then flush
                     try:
-                        item = self._queue.get_nowait()
-                    except queue.Empty:
+                        item = self._queue.popleft()
+                    except IndexError:
                         break
                     if item is _STOP:
                         stop = True
@@ -309,9 +313,9 @@ class FlightLogWriter:
             self.error = exc
             while True:  # count what can no longer be written
                 try:
-                    if self._queue.get_nowait() is not _STOP:
+                    if self._queue.popleft() is not _STOP:
                         self._dropped_writer += 1
-                except queue.Empty:
+                except IndexError:
                     break
         finally:
             try:
@@ -324,13 +328,9 @@ class FlightLogWriter:
         if self._closed:
             return
         self._closed = True
-        while self._thread.is_alive():
-            try:
-                self._queue.put(_STOP, timeout=0.1)
-                self._wake.set()
-                break
-            except queue.Full:
-                continue
+        if self._thread.is_alive():
+            self._queue.append(_STOP)  # past the bound if full: the writer drains what is before it, then stops
+            self._wake.set()
         self._thread.join(timeout_s)
 
 

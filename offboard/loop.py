@@ -217,7 +217,6 @@ class OffboardLoop:
         state = self.fsm.state
 
         sp, cmd, ref, t_phase, thrust_clamped = self._setpoint(state, t, tick.dt, snap, est)
-        self.estimator.drive(now_capture_s, self._accel if self.coast.allowed and state.runs_law else None)
         sent_ns = None
         if sp is not None:
             try:
@@ -235,6 +234,8 @@ class OffboardLoop:
         else:
             self._stream_since = None
         compute_us = (time.perf_counter() - wall0) * 1e6
+        # After the send (nothing sent depends on it): what the estimator dead-reckons with until the next tick.
+        self.estimator.drive(now_capture_s, self._accel if self.coast.allowed and state.runs_law else None)
 
         latency_ms = record_timing(self.stats, tick, state.runs_law, sent_ns, compute_us, self.inputs.pose,
                                    self.inputs.take_new_pose_rx_ns(), lockstep=self.lockstep)

@@ -58,3 +58,30 @@ def test_lockstep_pose_seq_rides_with_the_attitude_that_follows_it():
     snap = telemetry.snapshot()
     assert snap.lk_pose_seq == 7 and snap.attitude_age_s == 0.0 and snap.flavour == "px4"
     assert telemetry.message_rate(M.MAVLINK_MSG_ID_ATTITUDE).count == 1
+
+
+def test_snapshot_counters_are_those_at_the_snapshot():
+    """A snapshot freezes its counters on first read, from the values it read when it was taken."""
+    import copy
+    import dataclasses
+    import pickle
+
+    from offboard.link_types import LinkCounters
+
+    counters = MutableCounters()
+    telemetry = _telemetry(counters)
+    counters.rx_messages = 5
+    snap = telemetry.snapshot()
+    counters.rx_messages = 9
+    counters.bad_crc = 1
+    for s in (snap, pickle.loads(pickle.dumps(snap)), copy.deepcopy(snap), dataclasses.replace(snap)):
+        assert s.counters == LinkCounters(rx_messages=5) and s == snap
+    assert snap.counters is snap.counters  # frozen once
+    assert dataclasses.asdict(snap)["counters"]["rx_messages"] == 5 and "counters=LinkCounters(" in repr(snap)
+    assert telemetry.snapshot().counters == counters.freeze() == LinkCounters(rx_messages=9, bad_crc=1)
+    try:
+        snap.no_such_field  # noqa: B018 - the lazy counters must not hide a missing attribute
+    except AttributeError as exc:
+        assert "no_such_field" in str(exc)
+    else:
+        raise AssertionError("no AttributeError")
