@@ -211,7 +211,8 @@ class Telemetry:
             "lk_pose_seq": None if att is None else att.lk_pose_seq,
             "timesync_rtt_s": None if ts is None else ts.rtt_s,
             "timesync_offset_ns": None if ts is None else ts.offset_ns,
-        }, self.counters.values())
+            "counters": self.counters.freeze(),
+        })
 
     def message_rate(self, msg_id: int) -> MessageRate:
         """How often ``msg_id`` arrives from the target (count, rate over the last second, age; link clock)."""

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, fields
-from operator import attrgetter
 
 from interfaces.mavlink import mavlink
 from interfaces.records import one_call_init
@@ -151,33 +150,32 @@ class LinkCounters:
     statustext_callback_errors: int = 0
 
 
+_COUNTER_NAMES = tuple(f.name for f in fields(LinkCounters))
+
+
 class MutableCounters:
-    __slots__ = tuple(f.name for f in fields(LinkCounters))
+    """The live counters (``LinkCounters``' fields, incremented by the link's parts).
+
+    No ``__slots__``: each link snapshot (each loop tick) freezes them, and copying the instance's ``__dict__`` is
+    one C call where reading 31 slots was 31 (with ``object.__setattr__`` per field, ~0.1-0.2 ms a tick on a loaded
+    machine; reading the slots alone was still ~1.5 % of a tick). The copy becomes the frozen ``LinkCounters``'
+    own ``__dict__`` (no ``__post_init__``; every field is given, so the result equals ``LinkCounters(**values)``).
+    What the slots caught, a misspelt counter, ``freeze`` catches instead: an unknown name raises there."""
 
     def __init__(self) -> None:
-        for name in self.__slots__:
+        for name in _COUNTER_NAMES:
             setattr(self, name, 0)
 
     def freeze(self) -> LinkCounters:
-        """The counters now, frozen (``frozen_counters(self.values())``)."""
-        return frozen_counters(_read_counters(self))
-
-    def values(self) -> tuple[int, ...]:
-        """The counters now, in field order: one call reads them all."""
-        return _read_counters(self)
-
-
-_read_counters = attrgetter(*MutableCounters.__slots__)
+        """The counters now, frozen."""
+        values = self.__dict__.copy()
+        if len(values) != len(_COUNTER_NAMES):
+            raise AttributeError(f"unknown link counters: {sorted(values.keys() - set(_COUNTER_NAMES))}")
+        frozen = object.__new__(LinkCounters)
+        object.__setattr__(frozen, "__dict__", values)
+        return frozen
 
 
-def frozen_counters(values: tuple[int, ...]) -> LinkCounters:
-    """The ``LinkCounters`` of ``values`` (``MutableCounters.values``). A frozen dataclass's ``__init__`` sets each
-    of its fields with ``object.__setattr__``, one C call each (~0.1-0.2 ms on a loaded machine): this sets the
-    instance's ``__dict__`` in one (``LinkCounters`` has no ``__post_init__``; every field is given, so the result
-    equals ``LinkCounters(**values)``)."""
-    frozen = object.__new__(LinkCounters)
-    object.__setattr__(frozen, "__dict__", dict(zip(MutableCounters.__slots__, values, strict=True)))
-    return frozen
 
 
 @dataclass(frozen=True)
@@ -211,32 +209,18 @@ class LinkSnapshot:
     timesync_offset_ns: int | None  # vehicle clock - our wire clock, from our own TIMESYNC requests
     counters: LinkCounters
 
-    def __getattr__(self, name: str):
-        # Reached only for a name the instance's __dict__ lacks: the counters of a snapshot from link_snapshot,
-        # frozen from the values it read at the snapshot on first use. The loop takes a snapshot a tick and never
-        # reads its counters; freezing 31 of them every tick was ~3 % of a tick's compute.
-        d = self.__dict__
-        if name == "counters" and _COUNTER_VALUES in d:
-            counters = d["counters"] = frozen_counters(d[_COUNTER_VALUES])  # two threads: two equal records
-            return counters
-        raise AttributeError(f"'LinkSnapshot' object has no attribute {name!r}")
+
+_SNAPSHOT_FIELDS = frozenset(f.name for f in fields(LinkSnapshot))
 
 
-_SNAPSHOT_FIELDS = frozenset(f.name for f in fields(LinkSnapshot)) - {"counters"}
-_COUNTER_VALUES = "_counter_values"
-
-
-def link_snapshot(values: dict, counter_values: tuple[int, ...]) -> LinkSnapshot:
-    """The ``LinkSnapshot`` of ``values`` (every field but ``counters`` by name; the dict becomes the snapshot's
-    own) and the link's ``counter_values`` at the snapshot (``MutableCounters.values``; ``counters`` is frozen from
-    them when first read).
+def link_snapshot(values: dict) -> LinkSnapshot:
+    """The ``LinkSnapshot`` of ``values`` (every field by name; the dict becomes the snapshot's own).
 
     The link takes one snapshot a loop tick, and a frozen dataclass's ``__init__`` sets each of its 25 fields with
     ``object.__setattr__``, one C call each (~0.1 ms a tick on a loaded machine); this sets the instance's
     ``__dict__`` in one. ``TypeError`` unless the names are exactly the fields (none has a default)."""
     if values.keys() != _SNAPSHOT_FIELDS:
         raise TypeError(f"LinkSnapshot fields differ: {sorted(values.keys() ^ _SNAPSHOT_FIELDS)}")
-    values[_COUNTER_VALUES] = counter_values
     snap = object.__new__(LinkSnapshot)
     object.__setattr__(snap, "__dict__", values)
     return snap

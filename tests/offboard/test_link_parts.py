@@ -61,10 +61,11 @@ def test_lockstep_pose_seq_rides_with_the_attitude_that_follows_it():
 
 
 def test_snapshot_counters_are_those_at_the_snapshot():
-    """A snapshot freezes its counters on first read, from the values it read when it was taken."""
     import copy
     import dataclasses
     import pickle
+
+    import pytest
 
     from offboard.link_types import LinkCounters
 
@@ -76,12 +77,12 @@ def test_snapshot_counters_are_those_at_the_snapshot():
     counters.bad_crc = 1
     for s in (snap, pickle.loads(pickle.dumps(snap)), copy.deepcopy(snap), dataclasses.replace(snap)):
         assert s.counters == LinkCounters(rx_messages=5) and s == snap
-    assert snap.counters is snap.counters  # frozen once
     assert dataclasses.asdict(snap)["counters"]["rx_messages"] == 5 and "counters=LinkCounters(" in repr(snap)
-    assert telemetry.snapshot().counters == counters.freeze() == LinkCounters(rx_messages=9, bad_crc=1)
-    try:
-        snap.no_such_field  # noqa: B018 - the lazy counters must not hide a missing attribute
-    except AttributeError as exc:
-        assert "no_such_field" in str(exc)
-    else:
-        raise AssertionError("no AttributeError")
+    frozen = counters.freeze()
+    assert telemetry.snapshot().counters == frozen == LinkCounters(rx_messages=9, bad_crc=1)
+    assert list(vars(frozen)) == [f.name for f in dataclasses.fields(LinkCounters)]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        frozen.rx_messages = 0
+    counters.rx_mesages = 1  # a misspelt counter (no slots to stop it): the next freeze names it
+    with pytest.raises(AttributeError, match="rx_mesages"):
+        counters.freeze()
