@@ -162,8 +162,11 @@ class AttitudeSetpoint:
         if len(q) == 4 and type(thrust) is float and 0.0 <= thrust <= 1.0 and (
                 rates is None or (len(rates) == 3 and all(map(math.isfinite, rates)))):
             w, x, y, z = q
-            if 0.0 < w * w + x * x + y * y + z * z < math.inf:  # else zero, NaN or inf: the validating path's error
-                qn = quat_normalize(q)  # the validating path's own normalisation (same bits)
+            squares = (w * w, x * x, y * y, z * z)
+            n2 = sum(squares)  # quat_normalize's sum of squares, the same way (sum, same order): the same bits
+            if 0.0 < n2 < math.inf:  # else zero, NaN or inf: the validating path's error
+                n = math.sqrt(n2)
+                qn = (w / n, x / n, y / n, z / n)  # = quat_normalize(q)
                 w, x, y, z = qn
                 if (type(w) is float and type(x) is float and type(y) is float and type(z) is float
                         and abs(math.sqrt(w * w + x * x + y * y + z * z) - 1.0) <= UNIT_QUATERNION_TOLERANCE):
