@@ -156,26 +156,27 @@ class AttitudeSetpoint:
         """The pipeline's setpoint every tick. The validating path converts and checks every value twice (once to
         normalise, once in ``__post_init__``): ~50 us a tick on the loaded 2-core VM, a tenth of a tick's compute.
         Here the values are stored as they are when a few cheap tests prove that the validating path would store
-        exactly them (a finite, non-zero quaternion whose normalised components are Python floats with a norm within
-        tolerance, a float thrust in range, three finite rates); anything else takes that path, so the result (or
-        the error) is always the same."""
-        if len(q) == 4 and type(thrust) is float and 0.0 <= thrust <= 1.0 and (
-                rates is None or (len(rates) == 3 and all(map(math.isfinite, rates)))):
+        exactly them (a tuple of four Python floats, finite and not all zero, whose normalised norm is within
+        tolerance; a float thrust in range; rates: None with mask 7, else a tuple of three finite floats); anything
+        else takes that path, so the result (or the error) is always the same."""
+        no_rates = mask == TYPE_MASK_ATTITUDE_THRUST
+        if (type(q) is tuple and len(q) == 4 and type(thrust) is float and 0.0 <= thrust <= 1.0
+                and (rates is None if no_rates else type(rates) is tuple and len(rates) == 3
+                     and _finite_floats(rates))):
             w, x, y, z = q
-            squares = (w * w, x * x, y * y, z * z)
-            n2 = sum(squares)  # quat_normalize's sum of squares, the same way (sum, same order): the same bits
-            if 0.0 < n2 < math.inf:  # else zero, NaN or inf: the validating path's error
-                n = math.sqrt(n2)
-                qn = (w / n, x / n, y / n, z / n)  # = quat_normalize(q)
-                w, x, y, z = qn
-                if (type(w) is float and type(x) is float and type(y) is float and type(z) is float
-                        and abs(math.sqrt(w * w + x * x + y * y + z * z) - 1.0) <= UNIT_QUATERNION_TOLERANCE):
-                    sp = object.__new__(cls)
-                    _set_dict(sp, "__dict__", {"q_frd_ned": qn, "thrust": thrust,
-                                   "body_rates_frd": None if rates is None else tuple(map(float, rates)),
-                                   "type_mask": mask})
-                    return sp
-        return cls(_normalized(q), thrust, None if rates is None else tuple(rates), mask)
+            if type(w) is float and type(x) is float and type(y) is float and type(z) is float:
+                n2 = sum((w * w, x * x, y * y, z * z))  # quat_normalize's sum of squares, the same way: same bits
+                if 0.0 < n2 < math.inf:  # else zero, NaN or inf: the validating path's error
+                    n = math.sqrt(n2)
+                    qn = (w / n, x / n, y / n, z / n)  # = quat_normalize(q)
+                    w, x, y, z = qn
+                    if abs(math.sqrt(w * w + x * x + y * y + z * z) - 1.0) <= UNIT_QUATERNION_TOLERANCE:
+                        sp = object.__new__(cls)
+                        _set_dict(sp, "__dict__", {
+                            "q_frd_ned": qn, "thrust": thrust,
+                            "body_rates_frd": rates, "type_mask": mask})
+                        return sp
+        return cls(_normalized(q), thrust, None if no_rates else tuple(rates), mask)
 
     @property
     def ignores_attitude(self) -> bool:
@@ -193,6 +194,11 @@ class AttitudeSetpoint:
             "body_rates_frd": None if self.body_rates_frd is None else list(self.body_rates_frd),
             "type_mask": self.type_mask,
         }
+
+
+def _finite_floats(values) -> bool:
+    """All Python floats and finite (what ``_finite_tuple`` keeps as they are)."""
+    return all(type(v) is float and math.isfinite(v) for v in values)
 
 
 _set_dict = object.__setattr__  # with "__dict__": every field in one call (interfaces.records)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import pytest
 
@@ -98,16 +99,18 @@ def test_frozen_and_as_dict():
 def _outcome(fn, *args):
     try:
         sp = fn(*args)
-    except ValueError as exc:
-        return ("error", str(exc))
+    except (ValueError, TypeError, OverflowError) as exc:
+        return ("error", type(exc), str(exc))
     return ("ok", sp, tuple(type(v) for v in sp.q_frd_ned), type(sp.thrust), vars(sp))
 
 
 _BUILT_QUATS = [(1.0, 0.0, 0.0, 0.0), (0.99, 0.01, 0.1, 0.0), (2.0, 0.0, 0.0, 0.0), (1, 0, 0, 0), [0.5, 0.5, 0.5, 0.5],
                 (0.0, 0.0, 0.0, 0.0), (math.nan, 0.0, 0.0, 1.0), (math.inf, 0.0, 0.0, 0.0), (1e200, 1e200, 0.0, 0.0),
-                (1e-200, 0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0, 0.0), (1.0000001, 0.0, 0.0, 0.0)]
+                (1e-200, 0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0, 0.0), (1.0000001, 0.0, 0.0, 0.0),
+                (Fraction(1, 3), 0.5, 0.25, 0.0), (1.0, "0", 0.0, 0.0), None, (True, 0.0, 0.0, 0.0)]
 _BUILT_THRUSTS = [0.0, 0.5, 1.0, 1, -0.1, 1.1, math.nan, True]
-_BUILT_RATES = [(0.1, -0.2, 0.3), (0, 0, 1), (math.nan, 0.0, 0.0), (0.1, 0.2), [0.1, 0.2, 0.3]]
+_BUILT_RATES = [(0.1, -0.2, 0.3), (0, 0, 1), (math.nan, 0.0, 0.0), (0.1, 0.2), [0.1, 0.2, 0.3], (0.1, "x", 0.2),
+                (10**400, 0.0, 0.0), None]
 
 
 @pytest.mark.parametrize("q", _BUILT_QUATS)
