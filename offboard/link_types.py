@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, fields
-from operator import attrgetter
 
 from interfaces.mavlink import mavlink
 from interfaces.records import one_call_init
@@ -151,24 +150,32 @@ class LinkCounters:
     statustext_callback_errors: int = 0
 
 
+_COUNTER_NAMES = tuple(f.name for f in fields(LinkCounters))
+
+
 class MutableCounters:
-    __slots__ = tuple(f.name for f in fields(LinkCounters))
+    """The live counters (``LinkCounters``' fields, incremented by the link's parts).
+
+    No ``__slots__``: each link snapshot (each loop tick) freezes them, and copying the instance's ``__dict__`` is
+    one C call where reading 31 slots was 31 (with ``object.__setattr__`` per field, ~0.1-0.2 ms a tick on a loaded
+    machine; reading the slots alone was still ~1.5 % of a tick). The copy becomes the frozen ``LinkCounters``'
+    own ``__dict__`` (no ``__post_init__``; every field is given, so the result equals ``LinkCounters(**values)``).
+    What the slots caught, a misspelt counter, ``freeze`` catches instead: an unknown name raises there."""
 
     def __init__(self) -> None:
-        for name in self.__slots__:
+        for name in _COUNTER_NAMES:
             setattr(self, name, 0)
 
     def freeze(self) -> LinkCounters:
-        """The counters now, frozen. Every link snapshot (each loop tick) freezes them, and a frozen dataclass's
-        ``__init__`` sets each of its fields with ``object.__setattr__``, one C call each (~0.1-0.2 ms a tick on
-        a loaded machine): here one call reads them all and one sets the instance's ``__dict__`` (``LinkCounters``
-        has no ``__post_init__``; every field is given, so the result equals ``LinkCounters(**values)``)."""
+        """The counters now, frozen."""
+        values = self.__dict__.copy()
+        if len(values) != len(_COUNTER_NAMES):
+            raise AttributeError(f"unknown link counters: {sorted(values.keys() - set(_COUNTER_NAMES))}")
         frozen = object.__new__(LinkCounters)
-        object.__setattr__(frozen, "__dict__", dict(zip(self.__slots__, _read_counters(self), strict=True)))
+        object.__setattr__(frozen, "__dict__", values)
         return frozen
 
 
-_read_counters = attrgetter(*MutableCounters.__slots__)
 
 
 @dataclass(frozen=True)

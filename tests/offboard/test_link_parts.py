@@ -58,3 +58,31 @@ def test_lockstep_pose_seq_rides_with_the_attitude_that_follows_it():
     snap = telemetry.snapshot()
     assert snap.lk_pose_seq == 7 and snap.attitude_age_s == 0.0 and snap.flavour == "px4"
     assert telemetry.message_rate(M.MAVLINK_MSG_ID_ATTITUDE).count == 1
+
+
+def test_snapshot_counters_are_those_at_the_snapshot():
+    import copy
+    import dataclasses
+    import pickle
+
+    import pytest
+
+    from offboard.link_types import LinkCounters
+
+    counters = MutableCounters()
+    telemetry = _telemetry(counters)
+    counters.rx_messages = 5
+    snap = telemetry.snapshot()
+    counters.rx_messages = 9
+    counters.bad_crc = 1
+    for s in (snap, pickle.loads(pickle.dumps(snap)), copy.deepcopy(snap), dataclasses.replace(snap)):
+        assert s.counters == LinkCounters(rx_messages=5) and s == snap
+    assert dataclasses.asdict(snap)["counters"]["rx_messages"] == 5 and "counters=LinkCounters(" in repr(snap)
+    frozen = counters.freeze()
+    assert telemetry.snapshot().counters == frozen == LinkCounters(rx_messages=9, bad_crc=1)
+    assert list(vars(frozen)) == [f.name for f in dataclasses.fields(LinkCounters)]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        frozen.rx_messages = 0
+    counters.rx_mesages = 1  # a misspelt counter (no slots to stop it): the next freeze names it
+    with pytest.raises(AttributeError, match="rx_mesages"):
+        counters.freeze()
