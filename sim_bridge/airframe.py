@@ -30,7 +30,7 @@ import math
 from collections.abc import Sequence
 
 from sim_bridge.plant import PlantParams, mix, saturate_motors, unmix
-from sim_bridge.pvtol_dynamics import accelerations, coefficients, lag_stages, rk4_body, rk4_motors
+from sim_bridge.pvtol_dynamics import accelerations, coefficients, lag_stages, rk4_body, rk4_motors_held
 from sim_bridge.thrust_curve import MotorCurve
 
 __all__ = ["Airframe"]
@@ -196,9 +196,9 @@ class Airframe:
         self.x, self.xd, self.z, self.zd, self.th, self.thd = rk4_body(self._k, 0.0, self.state6, dt, (u1, u2))
 
     def _rk4_lag(self, f1c: float, f2c: float, h: float) -> None:
-        y = (self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2)
-        self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2 = rk4_motors(
-            self._k, self._l, self._tau, 0.0, y, h, (f1c, f2c))
+        self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2 = rk4_motors_held(
+            self._k, self._l, self._tau, self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2, h,
+            f1c, f2c)
         self.on_ground = False
 
     def _lag_only(self, f1c: float, f2c: float, h: float) -> None:

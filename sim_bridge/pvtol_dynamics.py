@@ -23,6 +23,7 @@ float for float whichever of them flies it (``tests/sim_bridge/test_vehicle_airf
 - :func:`rk4_body`: one classical RK4 step of the body's six states under an input ``(u1, u2)`` that is either held
   over the step or a function of the stage (a continuous-time control law);
 - :func:`rk4_motors`: the same step with the two motor forces as states (motor lag);
+  :func:`rk4_motors_held`: its held-command case written out (the vehicle's every physics step);
 - :func:`rk4_step`: the generic RK4 step (``fun(t, y) -> dy``) they unroll, for any other ODE.
 """
 
@@ -32,8 +33,8 @@ import math
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
-__all__ = ["PAPER_J", "Coefficients", "coefficients", "accelerations", "rk4_body", "rk4_motors", "lag_stages",
-           "rk4_step"]
+__all__ = ["PAPER_J", "Coefficients", "coefficients", "accelerations", "rk4_body", "rk4_motors", "rk4_motors_held",
+           "lag_stages", "rk4_step"]
 
 _sin = math.sin
 _cos = math.cos
@@ -172,11 +173,7 @@ def rk4_motors(k: Coefficients, l: float, tau: float, t: float, y: Sequence[floa
     """
     f1, f2 = y[6], y[7]
     if not callable(f_cmd):  # held: the motors do not depend on the body, their stages come first
-        (a1, a2, a3, a4), f1_new = lag_stages(f1, f_cmd[0], tau, h)
-        (b1, b2, b3, b4), f2_new = lag_stages(f2, f_cmd[1], tau, h)
-        stages = ((a1 + b1, l * (a1 - b1)), (a2 + b2, l * (a2 - b2)), (a3 + b3, l * (a3 - b3)),
-                  (a4 + b4, l * (a4 - b4)))
-        return (*rk4_body(k, t, y[:6], h, stages), f1_new, f2_new)
+        return rk4_motors_held(k, l, tau, *y, h, f_cmd[0], f_cmd[1])
     h2 = 0.5 * h
     stage = [f1, f2]  # the motor forces of the stage being evaluated
     rates = []  # (k_f1, k_f2) of each stage
@@ -196,6 +193,89 @@ def rk4_motors(k: Coefficients, l: float, tau: float, t: float, y: Sequence[floa
     (a1, b1), (a2, b2), (a3, b3), (a4, b4) = rates
     h6 = h / 6.0
     return (*body, f1 + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4), f2 + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4))
+
+
+def rk4_motors_held(k: Coefficients, l: float, tau: float, x: float, xd: float, z: float, zd: float, th: float,
+                    thd: float, f1: float, f2: float, h: float, c1: float, c2: float
+                    ) -> tuple[float, float, float, float, float, float, float, float]:
+    """:func:`rk4_motors` with the commands ``(c1, c2)`` held, on the 8 states as arguments: the simulated vehicle's
+    hot path (every physics step), so :func:`lag_stages` (twice), the Eq. 8 stage inputs, :func:`rk4_body` and its
+    four :func:`accelerations` are written out in one function, each with its own operations in its own order (the
+    same floats: ``tests/sim_bridge/test_plant.py`` holds it to the composed functions). Python's calls and tuples
+    cost more than the arithmetic at this size."""
+    m, J, g, eps, kv, kw = k
+    h2 = 0.5 * h
+    # lag_stages(f1, c1, tau, h), lag_stages(f2, c2, tau, h)
+    p1 = (c1 - f1) / tau
+    a2 = f1 + h2 * p1
+    p2 = (c1 - a2) / tau
+    a3 = f1 + h2 * p2
+    p3 = (c1 - a3) / tau
+    a4 = f1 + h * p3
+    p4 = (c1 - a4) / tau
+    q1 = (c2 - f2) / tau
+    b2 = f2 + h2 * q1
+    q2 = (c2 - b2) / tau
+    b3 = f2 + h2 * q2
+    q3 = (c2 - b3) / tau
+    b4 = f2 + h * q3
+    q4 = (c2 - b4) / tau
+    # rk4_body with the stage inputs (a_i + b_i, l (a_i - b_i)); accelerations() at each stage
+    u1 = f1 + f2
+    u2 = l * (f1 - f2)
+    s = _sin(th)
+    c = _cos(th)
+    e = eps * u2
+    a1x = (-u1 * s + e * c - kv * xd) / m
+    a1z = (u1 * c + e * s - kv * zd) / m - g
+    a1t = (u2 - kw * thd) / J
+    xd2 = xd + h2 * a1x
+    zd2 = zd + h2 * a1z
+    th2 = th + h2 * thd
+    thd2 = thd + h2 * a1t
+    u1 = a2 + b2
+    u2 = l * (a2 - b2)
+    s = _sin(th2)
+    c = _cos(th2)
+    e = eps * u2
+    a2x = (-u1 * s + e * c - kv * xd2) / m
+    a2z = (u1 * c + e * s - kv * zd2) / m - g
+    a2t = (u2 - kw * thd2) / J
+    xd3 = xd + h2 * a2x
+    zd3 = zd + h2 * a2z
+    th3 = th + h2 * thd2
+    thd3 = thd + h2 * a2t
+    u1 = a3 + b3
+    u2 = l * (a3 - b3)
+    s = _sin(th3)
+    c = _cos(th3)
+    e = eps * u2
+    a3x = (-u1 * s + e * c - kv * xd3) / m
+    a3z = (u1 * c + e * s - kv * zd3) / m - g
+    a3t = (u2 - kw * thd3) / J
+    xd4 = xd + h * a3x
+    zd4 = zd + h * a3z
+    th4 = th + h * thd3
+    thd4 = thd + h * a3t
+    u1 = a4 + b4
+    u2 = l * (a4 - b4)
+    s = _sin(th4)
+    c = _cos(th4)
+    e = eps * u2
+    a4x = (-u1 * s + e * c - kv * xd4) / m
+    a4z = (u1 * c + e * s - kv * zd4) / m - g
+    a4t = (u2 - kw * thd4) / J
+    h6 = h / 6.0
+    return (
+        x + h6 * (xd + 2.0 * xd2 + 2.0 * xd3 + xd4),
+        xd + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+        z + h6 * (zd + 2.0 * zd2 + 2.0 * zd3 + zd4),
+        zd + h6 * (a1z + 2.0 * a2z + 2.0 * a3z + a4z),
+        th + h6 * (thd + 2.0 * thd2 + 2.0 * thd3 + thd4),
+        thd + h6 * (a1t + 2.0 * a2t + 2.0 * a3t + a4t),
+        f1 + h / 6.0 * (p1 + 2.0 * p2 + 2.0 * p3 + p4),
+        f2 + h / 6.0 * (q1 + 2.0 * q2 + 2.0 * q3 + q4),
+    )
 
 
 def rk4_step(

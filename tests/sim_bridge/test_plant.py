@@ -20,6 +20,7 @@ from sim_bridge.plant import (
     saturate_motors,
     unmix,
 )
+from sim_bridge.pvtol_dynamics import coefficients, lag_stages, rk4_body, rk4_motors, rk4_motors_held
 
 finite = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False, allow_infinity=False)
 
@@ -164,6 +165,21 @@ def test_rk4_calls_fun_at_the_four_stages():
 
 
 # -- Plant -------------------------------------------------------------------------------------------------------------
+@given(st.floats(-0.8, 0.8), st.floats(-3.0, 3.0), st.floats(0.0, 12.0), st.floats(0.0, 12.0),
+       st.floats(0.0, 12.0), st.floats(0.0, 12.0), st.sampled_from((0.001, 0.004, 0.015)))
+def test_rk4_motors_held_is_the_composed_step_float_for_float(th, thd, f1, f2, c1, c2, h):
+    # the vehicle's written-out hot path against lag_stages + rk4_body + accelerations composed (rk4_motors used
+    # to be exactly that): the same floats, not just close ones (flights must repeat bit for bit)
+    k = coefficients(PlantParams(m=1.3, J=0.03, eps=0.05, drag_kdv=0.2, drag_kdw=0.01), drag=True)
+    y = (0.4, -0.7, 1.2, 0.3, th, thd)
+    (a1, a2, a3, a4), f1_new = lag_stages(f1, c1, 0.03, h)
+    (b1, b2, b3, b4), f2_new = lag_stages(f2, c2, 0.03, h)
+    stages = [(a + b, 0.2 * (a - b)) for a, b in ((a1, b1), (a2, b2), (a3, b3), (a4, b4))]
+    composed = (*rk4_body(k, 0.0, y, h, stages), f1_new, f2_new)
+    assert rk4_motors_held(k, 0.2, 0.03, *y, f1, f2, h, c1, c2) == composed
+    assert rk4_motors(k, 0.2, 0.03, 0.0, (*y, f1, f2), h, (c1, c2)) == composed
+
+
 def test_plant_free_fall_and_hover_exact():
     p = PlantParams()
     plant = Plant(p, hover_state(z=10.0))
