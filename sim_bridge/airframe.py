@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from sim_bridge.plant import PlantParams, mix, saturate_motors, unmix
+from sim_bridge.plant import PlantParams, mix, unmix
 from sim_bridge.pvtol_dynamics import accelerations, coefficients, lag_stages, rk4_body, rk4_motors_held
 from sim_bridge.thrust_curve import MotorCurve
 
@@ -56,6 +56,9 @@ class Airframe:
         "_weak",
         "_e1",
         "_e2",
+        "_sub_dt",
+        "_sub_n",
+        "_sub_h",
         "x",
         "xd",
         "z",
@@ -103,6 +106,8 @@ class Airframe:
         self._weak = params.weak_motor
         self._e1, self._e2 = (float(v) for v in params.motor_efficiency)
         self._ideal = params.f_max is None and params.motor_tau_s == 0.0 and not self._weak
+        self._sub_dt = self._sub_h = -1.0  # the motor-lag sub-steps of the last step length (step)
+        self._sub_n = 1
         self.x, self.xd, self.z, self.zd, self.th, self.thd = y
         self.f1, self.f2 = (float(motor_forces[0]), float(motor_forces[1]))
         self.on_ground = False
@@ -154,10 +159,21 @@ class Airframe:
                 return
             self._rk4_const(u1_cmd, u2_cmd, dt)
         else:
-            c1, c2, clipped = saturate_motors(*mix(u1_cmd, u2_cmd, l), self._fmax)
-            self.clipped = clipped
-            if clipped:
-                self.clip_count += 1
+            # saturate_motors(*mix(u1_cmd, u2_cmd, l), f_max), written out (every physics step)
+            half_diff = 0.5 * u2_cmd / l
+            half_sum = 0.5 * u1_cmd
+            f1 = half_sum + half_diff
+            f2 = half_sum - half_diff
+            fmax = self._fmax
+            if fmax is None:
+                c1, c2 = f1, f2
+                self.clipped = False
+            else:
+                c1 = 0.0 if f1 < 0.0 else (fmax if f1 > fmax else f1)
+                c2 = 0.0 if f2 < 0.0 else (fmax if f2 > fmax else f2)
+                clipped = self.clipped = (c1 != f1 or c2 != f2) and not (f1 != f1 or f2 != f2)
+                if clipped:
+                    self.clip_count += 1
             if self._weak:  # a weak motor delivers a fraction of its command (Plant.step, same floats)
                 c1 = c1 * self._e1
                 c2 = c2 * self._e2
@@ -168,13 +184,21 @@ class Airframe:
                     return
                 self._rk4_const(*unmix(c1, c2, l), dt)
             else:
-                n_sub = max(1, math.ceil(dt / (0.5 * tau) - 1e-9))
-                h = dt / n_sub
-                for _ in range(n_sub):
-                    if self.on_ground and self.f1 + self.f2 - m * self._g <= 0.0:
+                if dt != self._sub_dt:  # Plant.step's sub-steps, kept for the (constant) physics step
+                    n = self._sub_n = max(1, math.ceil(dt / (0.5 * tau) - 1e-9))
+                    self._sub_h = dt / n
+                    self._sub_dt = dt
+                h = self._sub_h
+                k = self._k
+                mg = m * self._g
+                for _ in range(self._sub_n):
+                    if self.on_ground and self.f1 + self.f2 - mg <= 0.0:
                         self._lag_only(c1, c2, h)
                     else:
-                        self._rk4_lag(c1, c2, h)
+                        self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2 = rk4_motors_held(
+                            k, l, tau, self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2, h,
+                            c1, c2)
+                        self.on_ground = False
                         if self.z < 0.0:
                             self._touchdown()
                 return
@@ -194,12 +218,6 @@ class Airframe:
 
     def _rk4_const(self, u1: float, u2: float, dt: float) -> None:
         self.x, self.xd, self.z, self.zd, self.th, self.thd = rk4_body(self._k, 0.0, self.state6, dt, (u1, u2))
-
-    def _rk4_lag(self, f1c: float, f2c: float, h: float) -> None:
-        self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2 = rk4_motors_held(
-            self._k, self._l, self._tau, self.x, self.xd, self.z, self.zd, self.th, self.thd, self.f1, self.f2, h,
-            f1c, f2c)
-        self.on_ground = False
 
     def _lag_only(self, f1c: float, f2c: float, h: float) -> None:
         # The motors alone (body at rest on the ground): the motor half of rk4_motors.
