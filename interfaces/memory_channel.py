@@ -116,6 +116,8 @@ class PipeEnd:
 
     def recv(self) -> bytes | None:
         """The oldest waiting datagram, or None."""
+        if not self._inbox:  # nothing waits (the lockstep vehicle asks before every wait): no lock needed to say so
+            return None
         with self._cond:
             if not self._inbox:
                 return None

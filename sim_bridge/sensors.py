@@ -171,7 +171,7 @@ class Battery:
 
     @property
     def critical(self) -> bool:
-        return self.remaining * 100.0 < self._p.critical_pct
+        return self.charge_c / self._cap_c * 100.0 < self._p.critical_pct  # remaining, inline: read every step
 
     def _voltage(self) -> float:
         p = self._p

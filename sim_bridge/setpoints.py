@@ -125,7 +125,8 @@ def decode_attitude_target(
         return OffboardSetpoint(
             "rates", 0.0, r, thrust, clipped, type_mask, (1.0, 0.0, 0.0, 0.0), (p, r, y), 0.0, 0.0, time_boot_ms
         )
-    w, x, yq, z = (float(c) for c in q)
+    w, x, yq, z = q
+    w, x, yq, z = float(w), float(x), float(yq), float(z)  # (not a generator: one setpoint per loop tick)
     n2 = w * w + x * x + yq * yq + z * z
     if not math.isfinite(n2):
         return "nonfinite"

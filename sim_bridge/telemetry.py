@@ -120,7 +120,14 @@ class RateScheduler:
         return out
 
     def mark_emitted(self, msg_id: int, t_ns: int) -> None:
-        self._emitted(self._streams[msg_id], t_ns)
+        s = self._streams[msg_id]
+        self._emitted(s, t_ns)
+        if msg_id == self.sync_id:
+            # the sync stream (every sync point): the others' earliest due time is unchanged, no need to scan them
+            d = s.next_due_ns if s.interval_ns > 0 else 1 << 62
+            other = self.next_due_other_ns
+            self.next_due_ns = d if d < other else other
+            return
         self.next_due_ns = self._compute_next()
 
     @staticmethod
