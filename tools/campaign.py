@@ -252,12 +252,12 @@ def _fly_on_dask(pending: list[dict], campaign: Campaign, out: str, workers: int
                                  f"{task['id']}", pure=False) for task in pending]
         try:
             for fut in as_completed(futures):
-                done(fut.result())
-        except (OSError, CancelledError) as exc:  # CancelledError: "scheduler-connection-lost"
-            with contextlib.suppress(Exception):
-                client.cancel(futures)
-            raise ClusterLost(f"lost the Dask scheduler ({type(exc).__name__}: {exc}); the flights done so far are "
-                              "saved: run the same command again to resume") from None
+                try:
+                    row = fut.result()  # a flight's own failure is an error row (fly_task): this is the cluster's
+                except (OSError, CancelledError) as exc:  # CancelledError: "scheduler-connection-lost"
+                    raise ClusterLost(f"lost the Dask scheduler ({type(exc).__name__}: {exc}); the flights done so "
+                                      "far are saved: run the same command again to resume") from None
+                done(row)  # its own OSError (the results file's disk) is not the cluster's
         except BaseException:
             with contextlib.suppress(Exception):
                 client.cancel(futures)
