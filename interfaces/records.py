@@ -1,4 +1,5 @@
-"""``one_call_init``: a frozen dataclass whose ``__init__`` stores all its fields in one call.
+"""``one_call_init``: a frozen dataclass whose ``__init__`` stores all its fields in one call (``from_fields``: one
+built from a dict of them).
 
 The loop builds a dozen small frozen records every tick (the state estimate, the setpoint, the failsafe and
 flight-state inputs, the ticker's tick, the link's attitude record, the pose sample). The
@@ -21,7 +22,19 @@ from __future__ import annotations
 import dataclasses
 import inspect
 
-__all__ = ["one_call_init"]
+__all__ = ["from_fields", "one_call_init"]
+
+_set = object.__setattr__
+
+
+def from_fields(cls: type, values: dict):
+    """An instance of frozen dataclass ``cls`` (no slots) whose ``__dict__`` is ``values``, taken as it is: neither
+    ``__init__`` nor ``__post_init__`` runs, so the caller guarantees that ``values`` holds exactly the fields, each
+    already what the validating ``__init__`` would store. ``one_call_init``'s one call, for records built from a
+    dict on the loop's hot path."""
+    obj = object.__new__(cls)
+    _set(obj, "__dict__", values)
+    return obj
 
 
 def one_call_init(cls: type) -> type:
@@ -34,7 +47,7 @@ def one_call_init(cls: type) -> type:
     init_names = [f.name for f in dataclasses.fields(cls) if f.init]
     if list(inspect.signature(cls.__init__).parameters)[1:] != init_names:  # InitVar arguments are not fields
         raise TypeError(f"{cls.__name__}: one_call_init does not support InitVar fields")
-    namespace: dict = {"_set": object.__setattr__, "_MISSING": dataclasses.MISSING}
+    namespace: dict = {"_set": _set, "_MISSING": dataclasses.MISSING}
     positional, keyword, items = [], [], []
     for f in dataclasses.fields(cls):
         if f.default is not dataclasses.MISSING:

@@ -10,7 +10,7 @@ import enum
 from dataclasses import dataclass, fields
 
 from interfaces.mavlink import mavlink
-from interfaces.records import one_call_init
+from interfaces.records import from_fields, one_call_init
 
 # --------------------------------------------------------------------------------------------------- errors
 
@@ -171,11 +171,7 @@ class MutableCounters:
         values = self.__dict__.copy()
         if len(values) != len(_COUNTER_NAMES):
             raise AttributeError(f"unknown link counters: {sorted(values.keys() - set(_COUNTER_NAMES))}")
-        frozen = object.__new__(LinkCounters)
-        object.__setattr__(frozen, "__dict__", values)
-        return frozen
-
-
+        return from_fields(LinkCounters, values)
 
 
 @dataclass(frozen=True)
@@ -221,9 +217,7 @@ def link_snapshot(values: dict) -> LinkSnapshot:
     ``__dict__`` in one. ``TypeError`` unless the names are exactly the fields (none has a default)."""
     if values.keys() != _SNAPSHOT_FIELDS:
         raise TypeError(f"LinkSnapshot fields differ: {sorted(values.keys() ^ _SNAPSHOT_FIELDS)}")
-    snap = object.__new__(LinkSnapshot)
-    object.__setattr__(snap, "__dict__", values)
-    return snap
+    return from_fields(LinkSnapshot, values)
 
 
 class AckResult(enum.Enum):

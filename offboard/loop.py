@@ -247,7 +247,6 @@ class OffboardLoop:
         self.output.status(t, state, est, latency_ms, stats=self.stats, ticker=self.ticker, mocap=self.mocap)
 
     # ------------------------------------------------------------------------------------------------ inputs
-    # ------------------------------------------------------------------------------------------------ inputs
     def _on_pose(self, t: float, pose, t_rx_ns: int) -> None:
         """A new tracked pose (``LoopInputs``): forward it, count its transport time."""
         if self.vision is not None:

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 
 from interfaces.frames import quat_from_euler, quat_normalize
-from interfaces.records import one_call_init
+from interfaces.records import from_fields, one_call_init
 
 TYPE_MASK_BODY_ROLL_RATE_IGNORE = 1
 TYPE_MASK_BODY_PITCH_RATE_IGNORE = 2
@@ -171,11 +171,8 @@ class AttitudeSetpoint:
                     qn = (w / n, x / n, y / n, z / n)  # = quat_normalize(q)
                     w, x, y, z = qn
                     if abs(math.sqrt(w * w + x * x + y * y + z * z) - 1.0) <= UNIT_QUATERNION_TOLERANCE:
-                        sp = object.__new__(cls)
-                        _set_dict(sp, "__dict__", {
-                            "q_frd_ned": qn, "thrust": thrust,
-                            "body_rates_frd": rates, "type_mask": mask})
-                        return sp
+                        return from_fields(cls, {"q_frd_ned": qn, "thrust": thrust, "body_rates_frd": rates,
+                                                 "type_mask": mask})
         return cls(_normalized(q), thrust, None if no_rates else tuple(rates), mask)
 
     @property
@@ -199,9 +196,6 @@ class AttitudeSetpoint:
 def _finite_floats(values) -> bool:
     """All Python floats and finite (what ``_finite_tuple`` keeps as they are)."""
     return all(type(v) is float and math.isfinite(v) for v in values)
-
-
-_set_dict = object.__setattr__  # with "__dict__": every field in one call (interfaces.records)
 
 
 def _normalized(q: Quat) -> Quat:

@@ -71,3 +71,20 @@ def test_refuses_what_it_cannot_build():
 
     with pytest.raises(TypeError, match="InitVar"):
         one_call_init(WithInitVar)
+
+
+def test_from_fields_is_the_record_its_init_would_build():
+    from dataclasses import FrozenInstanceError, dataclass
+
+    from interfaces.records import from_fields
+
+    @dataclass(frozen=True)
+    class Rec:
+        a: float
+        b: tuple
+
+    values = {"a": 1.5, "b": (1, 2)}
+    rec = from_fields(Rec, values)
+    assert rec == Rec(1.5, (1, 2)) and hash(rec) == hash(Rec(1.5, (1, 2))) and rec.__dict__ is values
+    with pytest.raises(FrozenInstanceError):
+        rec.a = 2.0
